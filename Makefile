@@ -1,0 +1,53 @@
+# The two commands of the README, for a fresh machine:
+#   make book   set up, fetch the data, execute every notebook, build the HTML book
+#   make test   set up, fetch the data, run the tests
+# Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2,
+#          TOPICUTILS_DATA=/path/to/dataset (use a local copy instead of downloading).
+
+PYTHON ?= python3
+VENV ?= .venv
+QUICK ?= 0
+N_JOBS ?=
+PYTEST_ARGS ?=
+
+BIN := $(abspath $(VENV))/bin
+export PATH := $(BIN):$(PATH)
+STAMP := $(VENV)/.installed
+EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS))
+
+.PHONY: book notebooks html data test lab clean
+
+$(STAMP): requirements.txt pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	# torch first, pinned, on its own: an open range would pull a multi-GB CUDA build
+	$(BIN)/python -m pip install --quiet "$$(grep -E '^torch==' requirements.txt)"
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	$(BIN)/python -m pip install --quiet --no-deps -e .
+	touch $@
+
+data: $(STAMP)
+ifdef TOPICUTILS_DATA
+	$(BIN)/python -m topicutils.fetch --check "$(TOPICUTILS_DATA)"
+else
+	$(BIN)/python -m topicutils.fetch
+endif
+
+notebooks: data
+	$(BIN)/python -m topicutils.execute $(EXECUTE_FLAGS)
+
+html: $(STAMP)
+	$(BIN)/jupyter-book build . --path-output book -W -n --keep-going
+	@echo "Open book/_build/html/index.html in a browser."
+
+book: notebooks
+	$(MAKE) html
+
+test: data
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+lab: data
+	$(BIN)/jupyter lab notebooks/
+
+clean:
+	rm -rf book/_build book/notebooks results .cache

@@ -1,0 +1,65 @@
+"""The numbers each notebook reports, recorded as one JSON file per notebook.
+
+Notebooks call :func:`record`; the tests and the book's summary call :func:`read`, so that
+both see exactly the figures that the last run computed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from topicutils.paths import results_dir
+
+
+def _plain(value: Any) -> Any:
+    """Turn numpy values and pandas tables into JSON-serialisable Python values; a table
+    becomes a list of records, its index a column and nested column names joined by '/'."""
+    if isinstance(value, pd.DataFrame):
+        table = value.copy()
+        if isinstance(table.columns, pd.MultiIndex):
+            table.columns = ["/".join(map(str, c)) for c in table.columns]
+        table.columns = table.columns.map(str)
+        return table.reset_index().to_dict("records")
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot record a value of type {type(value).__name__}")
+
+
+def path_for(notebook: str) -> Path:
+    """Return the JSON file that holds a notebook's recorded numbers."""
+    return results_dir() / f"{notebook}.json"
+
+
+def record(notebook: str, **values: Any) -> dict[str, Any]:
+    """Add ``values`` to the notebook's record (replacing same-named ones); return it all.
+
+    The file is replaced atomically, so an interrupted run never leaves it half-written.
+    """
+    path = path_for(notebook)
+    recorded = read(notebook) if path.is_file() else {}
+    recorded.update(values)
+    partial = path.with_suffix(".partial")
+    partial.write_text(json.dumps(recorded, indent=2, sort_keys=True, default=_plain))
+    os.replace(partial, path)
+    return recorded
+
+
+def read(notebook: str) -> dict[str, Any]:
+    """Return the numbers a notebook recorded in its last run."""
+    path = path_for(notebook)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: notebook {notebook!r} has recorded nothing yet; run it first.")
+    return json.loads(path.read_text())
+
+
+def reset(notebook: str) -> None:
+    """Forget what a notebook recorded before, so that a run starts from nothing."""
+    path_for(notebook).unlink(missing_ok=True)
