@@ -6,3 +6,7 @@ parts:
   - caption: The paper's sections
     chapters:
       - file: book/notebooks/01_data
+      - file: book/notebooks/02_features
+      - file: book/notebooks/03_models
+      - file: book/notebooks/04_baselines
+      - file: book/notebooks/05_two_step

@@ -98,3 +98,150 @@ def plot_sample_times(offsets: pd.DataFrame) -> plt.Figure:
     sns.despine(ax=ax, left=True)
     fig.tight_layout()
     return fig
+
+
+def plot_feature_groups(table: pd.DataFrame) -> plt.Figure:
+    """Bars of how many features each modality has, split by role and window."""
+    counts = table.groupby(["modality", "role", "window"]).size().rename("features").reset_index()
+    counts["role / window"] = counts["role"] + " / " + counts["window"]
+    fig, ax = plt.subplots(figsize=(8, 3))
+    sns.barplot(counts, y="modality", x="features", hue="role / window", ax=ax, palette="Set2")
+    ax.legend(frameon=False, fontsize=8, loc="lower right")
+    ax.set(xlabel="number of features", ylabel="")
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_normalisation(stages: dict[str, pd.DataFrame], participants: pd.Series, features: list[str]) -> plt.Figure:
+    """Box plots per participant of a few features at each stage of the preprocessing:
+    ``stages`` maps a stage's name to its values (same rows), ``participants`` labels rows."""
+    fig, axes = plt.subplots(len(features), len(stages), figsize=(3.6 * len(stages), 2.3 * len(features)), squeeze=False)
+    who = participants.to_numpy()
+    names = pd.Series(who).astype("category").cat.codes.to_numpy() + 1
+    for r, feature in enumerate(features):
+        for c, (stage, values) in enumerate(stages.items()):
+            ax = axes[r, c]
+            sns.boxplot(x=values[feature].to_numpy(), y=names, orient="h", ax=ax, fliersize=1, linewidth=0.7,
+                        color=sns.color_palette("Set2")[c])
+            ax.set(ylabel="participant" if c == 0 else "", xlabel=stage if r == len(features) - 1 else "",
+                   yticks=[], title=feature if c == 0 else "")
+            ax.title.set_fontsize(9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_set_counts(counts: pd.DataFrame) -> plt.Figure:
+    """Class counts of each set (``set``, ``class``, ``count`` columns), one panel per task."""
+    tasks = counts["task"].unique()
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
+    for ax, name in zip(axes[0], tasks):
+        part = counts[counts["task"] == name]
+        palette = {c: LABEL_COLORS.get(c, "#8172B3") for c in part["class"].unique()}
+        sns.barplot(part, x="set", y="count", hue="class", ax=ax, palette=palette)
+        ax.set(title=name, xlabel="", ylabel="utterances" if ax is axes[0][0] else "", yscale="log")
+        ax.tick_params(axis="x", rotation=20)
+        ax.legend(frameon=False, fontsize=7)
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_score_heatmap(summary: pd.DataFrame, index: str = "model", columns: str = "group",
+                       title: str = "") -> plt.Figure:
+    """Heatmap of our mean macro F1 (test and holdout side by side), each cell annotated
+    with ours and, below it, the paper's (reference) where it has one."""
+    sets = [s for s in ("test", "holdout") if s in set(summary["set"])]
+    fig, axes = plt.subplots(1, len(sets), figsize=(4.2 * len(sets), 0.5 * summary[index].nunique() + 1.6), squeeze=False)
+    for ax, name in zip(axes[0], sets):
+        part = summary[summary["set"] == name]
+        ours = part.pivot_table(index=index, columns=columns, values="mean", sort=False)
+        paper = part.pivot_table(index=index, columns=columns, values="paper_mean", sort=False).reindex_like(ours)
+        text = ours.map(lambda v: f"{v:.2f}") + paper.map(lambda v: "" if pd.isna(v) else f"\n({v:.2f})")
+        sns.heatmap(ours, annot=text, fmt="", vmin=0.3, vmax=0.9, cmap="viridis", cbar=ax is axes[0][-1], ax=ax,
+                    annot_kws={"fontsize": 8})
+        ax.set(title=f"{name} set", xlabel="", ylabel="")
+    fig.suptitle(title or "macro F1: ours (paper, reference)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_scores_vs_paper(summary: pd.DataFrame, y: str = "model", facet: str = "group") -> plt.Figure:
+    """Dots with error bars (mean ± std) of our macro F1 per model, with the paper's as
+    hollow diamonds, one panel per value of ``facet``; test and holdout in two colours."""
+    panels = summary[facet].unique()
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 0.45 * summary[y].nunique() + 1.5),
+                             sharex=True, sharey=True, squeeze=False)
+    colors = {"test": "#4C72B0", "holdout": "#DD8452"}
+    levels = list(summary[y].unique())
+    for ax, panel in zip(axes[0], panels):
+        part = summary[summary[facet] == panel]
+        for k, (name, rows) in enumerate(part.groupby("set", sort=False)):
+            pos = np.array([levels.index(v) for v in rows[y]]) + (k - 0.5) * 0.25
+            ax.errorbar(rows["mean"], pos, xerr=rows["std"].fillna(0), fmt="o", color=colors.get(name), label=f"ours, {name}")
+            ax.plot(rows["paper_mean"], pos, "D", mfc="none", color=colors.get(name), label=f"paper, {name}")
+        ax.set(yticks=range(len(levels)), yticklabels=levels, title=str(panel), xlabel="macro F1")
+        ax.axvline(0.5, color="0.85", lw=0.8, zorder=0)
+    axes[0][0].invert_yaxis()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, frameon=False, fontsize=8)
+    sns.despine(fig)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    return fig
+
+
+def plot_confusions(matrices: dict[str, pd.DataFrame]) -> plt.Figure:
+    """Row-normalised confusion matrices side by side, annotated with shares and counts."""
+    fig, axes = plt.subplots(1, len(matrices), figsize=(4 * len(matrices), 3.6), squeeze=False)
+    for ax, (title, matrix) in zip(axes[0], matrices.items()):
+        share = matrix.div(matrix.sum(axis=1), axis=0)
+        text = share.map(lambda v: f"{v:.0%}") + "\n" + matrix.astype(int).astype(str)
+        sns.heatmap(share, annot=text, fmt="", vmin=0, vmax=1, cmap="Blues", cbar=False, ax=ax, annot_kws={"fontsize": 8})
+        ax.set(title=title)
+        ax.title.set_fontsize(9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_heuristics(members, X: pd.DataFrame, y: pd.Series) -> plt.Figure:
+    """For each fitted threshold-heuristic pipeline (preprocessing, balancing, heuristic),
+    its feature's distribution per class on the rows ``X``, the two thresholds and the
+    class each interval gets."""
+    fig, axes = plt.subplots(len(members), 1, figsize=(8, 2.4 * len(members)), squeeze=False)
+    labels = y.astype(str).to_numpy()
+    palette = {c: LABEL_COLORS.get(c, "#8172B3") for c in np.unique(labels)}
+    for ax, member in zip(axes[:, 0], members):
+        heuristic = member[-1]
+        values = member[:-2].transform(X)[heuristic.feature].to_numpy()
+        frame = pd.DataFrame({"value": values, "label": labels})
+        sns.kdeplot(frame, x="value", hue="label", common_norm=False, palette=palette, ax=ax, fill=True, alpha=0.2,
+                    warn_singular=False)
+        edges = [np.nanmin(values), *heuristic.thresholds_, np.nanmax(values)]
+        for t in heuristic.thresholds_:
+            ax.axvline(t, color="0.2", ls="--", lw=1)
+        for lo, hi, cls in zip(edges[:-1], edges[1:], heuristic.interval_classes_):
+            ax.text((lo + hi) / 2, ax.get_ylim()[1] * 0.9, f"→ {cls}", ha="center", fontsize=8, color=palette.get(cls, "k"))
+        ax.set(title=f"{heuristic.feature} (training macro F1 {heuristic.train_score_:.2f})",
+               xlabel="", ylabel="density")
+        ax.title.set_fontsize(9)
+    axes[-1, 0].set_xlabel("value after preprocessing")
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_speech_pause(utterances: pd.DataFrame, speech: float = 60.0, pause: float = 2.0) -> plt.Figure:
+    """Speech time on the topic against the following pause, per class, with the robot's
+    rule: change the topic in the upper-right corner."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    data = utterances.dropna(subset=["duration_pause"]).sort_values("label")
+    sns.scatterplot(data, x="amount_speech", y=data["duration_pause"].clip(lower=0.01), hue="label",
+                    hue_order=list(LABELS), palette=LABEL_COLORS, s=10, alpha=0.6, linewidth=0, ax=ax)
+    ax.axvline(speech, color="0.2", ls="--", lw=1)
+    ax.axhline(pause, color="0.2", ls="--", lw=1)
+    ax.text(speech * 1.05, ax.get_ylim()[1] * 0.5, "rule: change topic", fontsize=8)
+    ax.set(yscale="log", xlabel="speech time on the current topic (s)", ylabel="pause after the utterance (s)")
+    ax.legend(frameon=False, fontsize=8)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,101 @@
+# %% [markdown]
+# # Features, normalisation and the paper's split
+#
+# The models of the paper (Hadjiantonis et al., 2024, Sec. III-B and V-B, V-C) see 88
+# content-free features per utterance. Before any model is fitted, each feature is
+# z-scored per participant and then min–max scaled to [−1, 1], and the data is split into
+# a training set, a test set of utterances from the same sessions, and a holdout session
+# never seen in training. This chapter shows each of these steps on the data, so that the
+# tables of the following chapters can be read knowing exactly what went into them.
+
+# %%
+from topicutils import results
+from topicutils.experiments import paper_runner
+from topicutils.features import FEATURE_COLUMNS, feature_table
+from topicutils.plots import plot_feature_groups, plot_normalisation, plot_set_counts
+from topicutils.preprocessing import preprocessing_stages
+
+# %% tags=["parameters"]
+QUICK: bool = False  # one seed instead of five, for CI
+SEED: int = 0  # first seed of the paper's split
+N_JOBS: int = 2  # parallel jobs of the forward selection
+VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
+UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+N_PARTICIPANTS: int = 10  # participants drawn in the normalisation figure
+
+# %%
+results.reset("02_features")
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_jobs=N_JOBS, unseen=UNSEEN)
+
+# %% [markdown]
+# ## The feature groups
+# Acoustic features describe the speaker only; the Kinect features (body lean, hand
+# positions and velocities, head direction towards the robot) come twice, once for the
+# speaker and once as the mean over the listeners. Almost every feature is computed over
+# the 2 s before the utterance's end and again over the 2 s after it; pitch and voice
+# quality only before, since nobody speaks after.
+
+# %%
+plot_feature_groups(feature_table());
+
+# %% [markdown]
+# ## Two-stage normalisation
+# People differ: one speaks louder, another sits further back. The paper therefore
+# z-scores each feature per participant (session × speaker id) before the min–max scaling.
+# Below are a few features for some participants of one training set: the per-participant
+# offsets vanish after the z-score. The statistics come from training rows only; a
+# participant with no training row (every participant of the holdout session) is scaled
+# with the training set's overall mean and std (`UNSEEN="global"`), so nothing about the
+# evaluated rows is used. `UNSEEN="own"` would use their own rows' statistics instead: no
+# labels, but the evaluated rows' feature values, as a robot normalising online would.
+#
+# The dataset's `kinect_spine_x*` features are float noise (their spread is below
+# 10⁻⁶ m): a per-participant z-score would blow that noise up to unit variance, so the
+# scaler sets them to a constant (`min_std`, on by default; `None` keeps the paper's
+# behaviour).
+
+# %%
+split = runner.splits("all")[0]
+rows = runner.rows("all")
+train = rows.iloc[split.train]
+sample = train[train["participant"].isin(train["participant"].drop_duplicates().sample(N_PARTICIPANTS, random_state=SEED))]
+stages = preprocessing_stages(train[list(FEATURE_COLUMNS) + ["participant"]], list(FEATURE_COLUMNS), unseen=UNSEEN)
+shown = {name: values.loc[sample.index] for name, values in stages.items()}
+plot_normalisation(shown, sample["participant"],
+                   ["acoustic_energy_max_before", "kinect_head_to_robot_speaker_before", "kinect_spine_x_speaker_before"]);
+
+# %% [markdown]
+# ## The split and the balancing
+# Per seed, one session with at least a few utterances of every class is drawn as the
+# holdout set and balanced by undersampling; the test set takes, from the other sessions,
+# the same number of utterances of each class (20 % of the smallest class); the rest is
+# for training. Training rows are balanced inside every fit, never before the split:
+# smaller classes get duplicates of rows whose most important feature (the first of a
+# forward selection on the training rows) lies between its 25th and 75th percentile, the
+# largest class is undersampled. Both binary steps use the rows of the same split, so
+# that they can be chained into one three-class decision.
+
+# %%
+counts = runner.set_counts("all", 0)
+plot_set_counts(counts);
+
+# %% [markdown]
+# The holdout session drawn for each seed and group of sessions:
+
+# %%
+holdouts = {group: [s.info["holdout_session"] for s in runner.splits(group)] for group in ("2-person", "3-person", "all")}
+holdouts
+
+# %%
+results.record("02_features", set_counts=counts, holdouts=holdouts,
+               eligible_holdouts=len(runner.splitter.eligible_sessions(rows)),
+               balancing_feature=runner.ranking("all", 0, "three_class")[0]);
+
+# %% [markdown]
+# ## Recap
+# - 88 features: acoustic ones of the speaker, Kinect ones of the speaker and of the
+#   listeners, over the 2 s before and after the utterance's end.
+# - Normalisation is fitted on training rows only, per participant; holdout participants
+#   get the training set's overall statistics unless `UNSEEN="own"`.
+# - The split is the paper's; balancing happens inside each fit, so no duplicate ever
+#   reaches a validation, test or holdout set.

@@ -1,0 +1,92 @@
+# %% [markdown]
+# # Three-class classification with classic models (Table 1)
+#
+# Can a model tell, from the features of the last 4 s, whether the robot should change
+# the topic? The paper answers first with four non-sequential models — a decision tree
+# (DT), a random forest (RF), an RBF-kernel SVM and a multilayer perceptron (MLP) — on the
+# three classes, for two-person groups, three-person groups and all sessions
+# (Hadjiantonis et al., 2024, Table 1). Each model is tuned by grid search with 5-fold CV
+# on macro F1, and the five fold models of the best setting are scored on the test set
+# (unseen utterances of the training sessions) and on the holdout session (an unseen
+# group). The feature-based heuristic (next chapter) is the baseline row.
+
+# %%
+from topicutils import results
+from topicutils.experiments import CLASSIC_MODELS, GROUPS, grid, paper_runner
+from topicutils.plots import plot_score_heatmap, plot_scores_vs_paper
+from topicutils.tables import best_params, score_summary, side_by_side, variant_summary, with_reference
+
+# %% tags=["parameters"]
+QUICK: bool = False  # quick grids and one seed, for CI
+SEED: int = 0  # first seed of the paper's split
+N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
+N_JOBS: int = 2  # parallel jobs of the grid searches
+VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
+UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+COMPARE_PUBLIC: bool = True  # also run all sessions on the other data variant
+
+# %%
+results.reset("03_models")
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+models = CLASSIC_MODELS + ("heuristic",)
+
+# %% [markdown]
+# ## Running the grid
+# One cell per group of sessions, model and seed. Cells are cached on disk, keyed by the
+# data, the settings and the package's code: an interrupted run resumes where it stopped.
+
+# %%
+scores = runner.run(grid(GROUPS, models, runner.split_indices()))
+summary = with_reference(score_summary(scores))
+
+# %% [markdown]
+# ## Table 1: ours beside the paper's
+# Mean ± std of the macro F1 over seeds × fold models (the heuristic: × its three
+# features). The paper's values are in the columns marked *paper (reference)*.
+
+# %%
+side_by_side(score_summary(scores), index="model", columns=["group", "set"])
+
+# %%
+plot_score_heatmap(summary);
+
+# %% [markdown]
+# The same numbers as dots: filled for ours (bars: ± one std), hollow diamonds for the
+# paper's. Chance level for three balanced classes is a macro F1 of about 0.33.
+
+# %%
+plot_scores_vs_paper(summary);
+
+# %% [markdown]
+# ## What the grid searches chose
+# The paper names the tuned hyper-parameters but not their ranges; ours are in
+# `topicutils.models`. The chosen settings, their CV score and the time of one cell:
+
+# %%
+best_params(scores[scores["model"] != "heuristic"]).head(12)
+
+# %% [markdown]
+# ## With or without the session the paper seems to have left out
+# The public data has one more three-person session than the paper (see the data
+# chapter). All sessions, run on the other variant of the data:
+
+# %%
+variant_scores = {VARIANT: scores[(scores["group"] == "all") & scores["model"].isin(CLASSIC_MODELS)]}
+if COMPARE_PUBLIC:
+    other = "public" if VARIANT == "paper" else "paper"
+    other_runner = paper_runner(other, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+    variant_scores[other] = other_runner.run(grid(["all"], CLASSIC_MODELS, other_runner.split_indices()))
+comparison = variant_summary(variant_scores)
+plot_scores_vs_paper(comparison, facet="variant");
+
+# %%
+results.record("03_models", table1=summary, n_seeds=len(runner.split_indices()), quick=QUICK,
+               variant_comparison=comparison[["variant", "model", "set", "mean", "std"]]);
+
+# %% [markdown]
+# ## Recap
+# - All four models are tuned and scored exactly as the paper describes; the table and
+#   the figures set our scores beside the paper's published ones.
+# - The gap between test and holdout scores measures how well a model carries over to a
+#   group it has never seen, the harder and more honest question for a robot.
+# - Whether the extra public session is included is a parameter (`VARIANT`).

@@ -1,0 +1,93 @@
+# %% [markdown]
+# # Baselines: the robot's rule and feature-based heuristics (Table 4)
+#
+# Two baselines frame the models (Hadjiantonis et al., 2024, Sec. IV-D). The first is the
+# rule the robot actually used when the data was collected: change the topic after 60 s
+# of speech on it, at a pause of at least 2 s (*speech-and-pause-based*, SPB). It only
+# decides whether to change, so it is scored on step 1 of the two-step task. The second
+# is a family of one-feature heuristics: for each of the three features ranked first by a
+# forward greedy selection with an RBF SVM, two thresholds split the feature's range into
+# three intervals, each mapped to a class, all chosen to maximise macro F1 on the
+# training rows.
+
+# %%
+from topicutils import results
+from topicutils.experiments import GROUPS, Cell, grid, paper_runner
+from topicutils.models import model
+from topicutils.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
+from topicutils.tables import class_summary, score_summary, side_by_side, with_reference
+
+# %% tags=["parameters"]
+QUICK: bool = False  # one seed, for CI
+SEED: int = 0  # first seed of the paper's split
+N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
+N_JOBS: int = 2  # parallel jobs of the forward selection
+VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
+UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+
+# %%
+results.reset("04_baselines")
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+splits = runner.split_indices()
+
+# %% [markdown]
+# ## The robot's rule
+# The rule looks at two quantities the models never see: the speech time on the current
+# topic and the pause after the utterance. Most utterances after which a change was
+# *needed* do lie beyond both thresholds, but so do many after which it was not
+# appropriate.
+
+# %%
+plot_speech_pause(runner.rows("all"));
+
+# %% [markdown]
+# Scored like every model, on the test and holdout sets of each seed's split (the rule
+# has nothing to fit). Paper Table 4 gives its per-class F1 on the test set:
+
+# %%
+spb = runner.run(grid(["all"], ["SPB"], splits, tasks=("step1",)))
+spb_classes = class_summary(spb)
+side_by_side(spb_classes, index="class", columns=["set"])
+
+# %% [markdown]
+# ## Feature-based heuristics
+# The forward selection is run on each split's training rows only, per group of
+# sessions; its top three features (for all sessions, the paper found maximum speech
+# energy, the speaker's head direction and the std of speech energy):
+
+# %%
+rankings = {(group, runner.splits(group)[s].seed): runner.ranking(group, s, "three_class") for group in GROUPS for s in splits}
+rankings
+
+# %% [markdown]
+# The heuristics of the first seed, on all sessions: each feature's distribution per class
+# in the training rows, the two thresholds and the class of each interval.
+
+# %%
+members, _, _ = runner.members(model("heuristic"), Cell("all", 0, "heuristic"), "three_class")
+view, X, y = runner.task_data("all", 0, "three_class", runner.columns("all"))
+plot_heuristics(members, X.iloc[view.train], y.iloc[view.train]);
+
+# %% [markdown]
+# Their three-class scores, the baseline row of Table 1 (mean ± std over the three
+# heuristics and the seeds):
+
+# %%
+heuristic = runner.run(grid(GROUPS, ["heuristic"], splits))
+heuristic_summary = with_reference(score_summary(heuristic))
+side_by_side(score_summary(heuristic), index="model", columns=["group", "set"])
+
+# %%
+plot_score_heatmap(heuristic_summary, title="feature-based heuristic, three classes: ours (paper, reference)");
+
+# %%
+results.record("04_baselines", spb_per_class=with_reference(spb_classes), spb=with_reference(score_summary(spb)),
+               heuristic=heuristic_summary,
+               rankings={f"{g} seed {s}": r for (g, s), r in rankings.items()});
+
+# %% [markdown]
+# ## Recap
+# - The robot's rule reads speech time and pause only; it is scored on step 1 against
+#   the same test and holdout sets as the models.
+# - The one-feature heuristics use the forward selection's top three features of each
+#   split's training rows; their thresholds are fitted on training rows only.

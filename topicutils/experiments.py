@@ -1,0 +1,297 @@
+"""One experiment runner for every model, task, group of sessions and split.
+
+A *cell* of the experiment grid is (group of sessions, split, model, feature set) and runs
+one or more tasks on that split. For each task, the runner builds the pipeline
+
+    per-participant z-score → imputation → min–max to [−1, 1] → selective balancing → model
+
+(everything before the model fitted on training rows only, the balancing applied to
+training rows only), tunes it by grid search with 5-fold stratified CV on macro F1, refits
+the best setting on the same five folds and scores each of the five fold models on every
+evaluation set, as the paper does (Hadjiantonis et al., 2024, Sec. V-D). Baselines go
+through the same path (:class:`topicutils.models.ModelSpec` says how each is scored).
+
+The result of a cell is a tidy table, one row per fold model ("member") and evaluation
+set, with macro and per-class F1, the confusion matrix, the chosen parameters and the fit
+time. Cells are cached on disk (atomically written, keyed by the data, the settings and
+the package's source code), so an interrupted run loses nothing and a rerun reuses them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from imblearn.pipeline import Pipeline
+from sklearn.metrics import confusion_matrix, f1_score
+from sklearn.model_selection import GridSearchCV, StratifiedKFold, cross_validate
+from tqdm.auto import tqdm
+
+from topicutils.dataset import PAPER_VARIANT, load_utterances
+from topicutils.features import feature_set
+from topicutils.models import ModelSpec, model
+from topicutils.paths import cache_dir
+from topicutils.preprocessing import make_preprocessor, preprocessing_steps
+from topicutils.sampling import make_balancer
+from topicutils.selection import forward_selection
+from topicutils.splits import PaperSplit, Split
+from topicutils.tasks import NOT_APPROPRIATE, select_group, task
+
+#: Columns that the rule baseline reads (never model features).
+RULE_COLUMNS = ["amount_speech", "duration_pause"]
+TWO_STEP = "two_step"
+#: Data variants: the paper's (25 sessions, complete rows) and the whole public release.
+VARIANTS = {"paper": PAPER_VARIANT, "public": {}}
+#: The paper's models of Tables 1 and 2 that are fitted (the baselines are separate).
+CLASSIC_MODELS = ("DT", "RF", "SVM", "MLP")
+GROUPS = ("2-person", "3-person", "all")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the experiment grid."""
+
+    group: str  # "2-person", "3-person" or "all"
+    split: int  # index of the split the splitter yields for this group
+    model: str  # a key of topicutils.models.MODELS
+    tasks: tuple[str, ...] = ("three_class",)  # with both steps, the chained decision is added
+    features: str = "all"  # a feature set of topicutils.features.feature_set
+
+
+def _fingerprint(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def code_fingerprint() -> str:
+    """Hash of the package's source, so that cached results never outlive the code."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _atomic_json(path: Path, payload) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.partial")
+    partial.write_text(json.dumps(payload, default=str))
+    os.replace(partial, path)
+
+
+def score_rows(y_true, y_pred, classes) -> dict:
+    """Macro F1, per-class F1 and the confusion matrix of one prediction."""
+    per_class = f1_score(y_true, y_pred, labels=list(classes), average=None, zero_division=0)
+    return {"f1_macro": float(per_class.mean()), **{f"f1[{c}]": float(f) for c, f in zip(classes, per_class)},
+            "n": int(len(y_true)), "confusion": json.dumps(confusion_matrix(y_true, y_pred, labels=list(classes)).tolist())}
+
+
+class ExperimentRunner:
+    """Run cells of the experiment grid on a table of utterances, with any splitter.
+
+    Parameters
+    ----------
+    utterances : DataFrame
+        From :func:`topicutils.dataset.load_utterances` (any variant).
+    splitter : object with ``split(rows)``, optional
+        Default: the paper's split over 5 seeds (:class:`topicutils.splits.PaperSplit`).
+    quick : bool
+        Use the models' quick grids.
+    n_select : int
+        Features ranked by forward selection per split and task (the balancing uses the
+        first, the feature-based heuristic the first three).
+    unseen : {"global", "own"}
+        How to z-score participants without training rows (:mod:`topicutils.preprocessing`).
+    min_std : float or None
+        Columns below this training std are float noise and set to 0 (None: keep).
+    n_jobs : int
+        Parallel jobs of the grid search, the CV refit and the selection.
+    use_cache : bool
+        Reuse cells and rankings computed before with the same data, settings and code.
+    """
+
+    def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
+                 cv: int = 5, unseen: str = "global", min_std: float | None = 1e-6, n_jobs: int | None = None,
+                 use_cache: bool = True):
+        self.utterances = utterances.reset_index(drop=True)
+        self.splitter = splitter if splitter is not None else PaperSplit()
+        self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
+        self.n_jobs, self.use_cache = n_jobs, use_cache
+        self._splits: dict[str, list[Split]] = {}
+        data = pd.util.hash_pandas_object(self.utterances.drop(columns="label"), index=True).sum()
+        self._key = dict(data=int(data), splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
+                         unseen=unseen, min_std=min_std, code=code_fingerprint())
+
+    # -- data ------------------------------------------------------------------------
+    def rows(self, group: str) -> pd.DataFrame:
+        """The utterances of a group of sessions, indexed from 0."""
+        return select_group(self.utterances, group).reset_index(drop=True)
+
+    def split_indices(self, group: str = "all") -> range:
+        """Indices of the splits drawn for a group."""
+        return range(len(self.splits(group)))
+
+    def splits(self, group: str) -> list[Split]:
+        """Every split the splitter draws for a group (memoised)."""
+        if group not in self._splits:
+            self._splits[group] = list(self.splitter.split(self.rows(group)))
+        return self._splits[group]
+
+    def task_data(self, group: str, split: int, task_name: str, columns: list[str]):
+        """Return ``(split for the task, X, y)``: X has ``columns`` and the participant."""
+        rows = self.rows(group)
+        view = self.splits(group)[split].for_task(rows["label"], task(task_name))
+        _, y = task(task_name).select(rows)
+        return view, rows[columns + ["participant"] + RULE_COLUMNS], y.reindex(rows.index)
+
+    # -- caching ---------------------------------------------------------------------
+    def _cached(self, kind: str, key: dict, compute):
+        path = cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
+        if self.use_cache and path.is_file():
+            return json.loads(path.read_text())
+        value = compute()
+        if self.use_cache:
+            _atomic_json(path, value)
+        return value
+
+    def selection_table(self, group: str, split: int, task_name: str, features: str = "all",
+                        n: int | None = None) -> pd.DataFrame:
+        """Forward selection (step, feature, CV score) on the training rows of a split and
+        task, over the columns of a feature set (cached)."""
+        n = n or self.n_select
+        columns = self.columns(features)
+
+        def compute() -> list[dict]:
+            view, X, y = self.task_data(group, split, task_name, columns)
+            prepared = make_preprocessor(columns, unseen=self.unseen, min_std=self.min_std).fit_transform(X.iloc[view.train])
+            return forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv,
+                                     random_state=view.seed, n_jobs=self.n_jobs).to_dict("records")
+
+        key = dict(group=group, split=split, task=task_name, features=features, n=n)
+        return pd.DataFrame(self._cached("selection", key, compute))
+
+    def ranking(self, group: str, split: int, task_name: str, features: str = "all") -> list[str]:
+        """The first ``n_select`` features of the selection, in the order they were chosen."""
+        return self.selection_table(group, split, task_name, features)["feature"].tolist()
+
+    def columns(self, features: str) -> list[str]:
+        """The columns of a named feature set."""
+        return feature_set(features)
+
+    def set_counts(self, group: str, split: int, tasks=("three_class", "step1", "step2")) -> pd.DataFrame:
+        """Class counts of every set of a split, per task: the training rows before and
+        after balancing (as one fit sees them), the test and the holdout rows."""
+        rows = []
+        columns = self.columns("all")
+        for task_name in tasks:
+            view, X, y = self.task_data(group, split, task_name, columns)
+            train = make_preprocessor(columns, unseen=self.unseen, min_std=self.min_std).fit_transform(X.iloc[view.train])
+            balancer = make_balancer(self.ranking(group, split, task_name)[0], random_state=view.seed)
+            _, balanced = balancer.fit_resample(train, y.iloc[view.train].astype(str))
+            sets = {"train": y.iloc[view.train].astype(str), "train, balanced": balanced,
+                    **{name: y.iloc[p].astype(str) for name, p in view.evaluate.items()}}
+            for name, labels in sets.items():
+                for label, count in pd.Series(labels).value_counts(sort=False).items():
+                    rows.append(dict(task=task_name, set=name, **{"class": label}, count=int(count)))
+        return pd.DataFrame(rows)
+
+    # -- fitting ---------------------------------------------------------------------
+    def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str, seed: int) -> Pipeline:
+        """The model's full pipeline: preprocessing, balancing, the model."""
+        return Pipeline(preprocessing_steps(columns, unseen=self.unseen, min_std=self.min_std) + [
+            ("balance", make_balancer(balance_on, random_state=seed)),
+            ("model", spec.make(seed)),
+        ]).set_output(transform="pandas")
+
+    def members(self, spec: ModelSpec, cell: Cell, task_name: str):
+        """Fit a model for one task; return its fitted members, chosen parameters and CV score."""
+        columns = self.columns(cell.features)
+        view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
+        X_train, y_train = X.iloc[view.train], y.iloc[view.train].astype(str)
+        if spec.kind == "rule":
+            return [spec.make(view.seed).fit(X_train, y_train)], {}, np.nan
+        ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
+        pipe = self.pipeline(spec, columns, ranking[0], view.seed)
+        if spec.kind == "heuristic":
+            fitted = [self.pipeline(spec, columns, ranking[0], view.seed).set_params(model__feature=f).fit(X_train, y_train)
+                      for f in ranking[:3]]
+            return fitted, {"features": ranking[:3]}, np.nan
+        folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
+        search = GridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, scoring="f1_macro", n_jobs=self.n_jobs,
+                              refit=False, error_score="raise").fit(X_train, y_train)
+        refit = cross_validate(pipe.set_params(**search.best_params_), X_train, y_train, cv=folds,
+                               return_estimator=True, n_jobs=self.n_jobs)
+        return list(refit["estimator"]), search.best_params_, float(search.best_score_)
+
+    def run_cell(self, cell: Cell) -> pd.DataFrame:
+        """Run (or read from the cache) one cell; return its tidy results."""
+        return pd.DataFrame(self._cached("cell", asdict(cell), lambda: self._compute_cell(cell)))
+
+    def _compute_cell(self, cell: Cell) -> list[dict]:
+        spec = model(cell.model)
+        tasks = [t for t in cell.tasks if t in spec.tasks]
+        fitted, records = {}, []
+        for task_name in tasks:
+            start = time.perf_counter()
+            members, params, cv_score = self.members(spec, cell, task_name)
+            seconds = time.perf_counter() - start
+            fitted[task_name] = members
+            records += self._score(cell, task_name, members, dict(best_params=json.dumps(params, default=str),
+                                                                  cv_f1=cv_score, fit_seconds=seconds))
+        if {"step1", "step2"} <= set(fitted) and spec.kind == "learned":
+            chained = [TwoStepDecision(a, b) for a, b in zip(fitted["step1"], fitted["step2"])]
+            records += self._score(cell, TWO_STEP, chained, dict(best_params="", cv_f1=np.nan, fit_seconds=0.0))
+        return records
+
+    def _score(self, cell: Cell, task_name: str, members, extra: dict) -> list[dict]:
+        scored_task = "three_class" if task_name == TWO_STEP else task_name
+        columns = self.columns(cell.features)
+        view, X, y = self.task_data(cell.group, cell.split, scored_task, columns)
+        classes = task(scored_task).classes
+        rows = []
+        for set_name, positions in view.evaluate.items():
+            y_true = y.iloc[positions].astype(str).to_numpy()
+            for i, member in enumerate(members):
+                rows.append(dict(group=cell.group, model=cell.model, task=task_name, features=cell.features,
+                                 split=cell.split, seed=view.seed, holdout_session=view.info.get("holdout_session"),
+                                 member=i, set=set_name, **score_rows(y_true, member.predict(X.iloc[positions]), classes),
+                                 **extra))
+        return rows
+
+    def run(self, cells: list[Cell], *, progress: bool = True) -> pd.DataFrame:
+        """Run every cell (cached ones are read back) and return all results in one table."""
+        parts = [self.run_cell(c) for c in tqdm(cells, desc="experiments", disable=not progress)]
+        return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+class TwoStepDecision:
+    """Chain the two binary steps into one three-class decision: step 1 says whether a
+    change is not appropriate; if not, step 2 says whether it is appropriate or needed."""
+
+    def __init__(self, step1, step2):
+        self.step1, self.step2 = step1, step2
+
+    def predict(self, X) -> np.ndarray:
+        first = np.asarray(self.step1.predict(X), dtype=object)
+        second = np.asarray(self.step2.predict(X), dtype=object)
+        return np.where(first == NOT_APPROPRIATE, NOT_APPROPRIATE, second)
+
+
+def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> list[Cell]:
+    """Every combination of groups, models, split indices and feature sets, as cells."""
+    return [Cell(g, s, m, tuple(tasks), f) for g in groups for m in models for s in splits for f in features]
+
+
+def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, n_seeds: int | None = None,
+                 n_jobs: int | None = None, data_dir=None, **settings) -> ExperimentRunner:
+    """The runner of the paper's protocol on a data variant (``paper`` or ``public``):
+    the paper's split over ``n_seeds`` seeds from ``seed`` (default 5; 1 when ``quick``)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
+    splitter = PaperSplit(n_repeats=n_seeds or (1 if quick else 5), random_state=seed)
+    return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), splitter, quick=quick, n_jobs=n_jobs,
+                            **settings)

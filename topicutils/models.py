@@ -1,0 +1,72 @@
+"""The paper's classifiers and their hyper-parameter grids (Hadjiantonis et al., 2024, Sec. IV-B).
+
+Each entry of :data:`MODELS` makes a fresh scikit-learn estimator for a seed and gives the
+grid searched for it (the paper names the tuned parameters, not their values: the values
+here are ours). ``quick`` grids are the smallest real ones, for CI.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.neural_network import MLPClassifier
+from sklearn.svm import SVC
+from sklearn.tree import DecisionTreeClassifier
+
+from topicutils.baselines import SpeechPauseHeuristic, ThresholdHeuristic
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """How to make a model, what to tune, and how the paper scores it.
+
+    ``kind``: ``"learned"`` (grid search with 5-fold CV; the best setting's five fold
+    models are each scored), ``"heuristic"`` (one per top-ranked feature, each fitted on
+    the whole training set) or ``"rule"`` (no fitting, no preprocessing: the robot's rule).
+    """
+
+    name: str
+    make: Callable[[int], object]  # seed -> unfitted estimator
+    grid: dict = field(default_factory=dict)
+    quick_grid: dict = field(default_factory=dict)
+    kind: str = "learned"
+    tasks: tuple[str, ...] = ("three_class", "step1", "step2")
+
+    def param_grid(self, quick: bool) -> dict:
+        """The grid to search, with the pipeline's ``model__`` prefix."""
+        return {f"model__{k}": v for k, v in (self.quick_grid if quick else self.grid).items()}
+
+
+MODELS = {
+    "DT": ModelSpec(
+        "DT", lambda seed: DecisionTreeClassifier(criterion="gini", random_state=seed),
+        grid={"max_depth": [3, 5, 10, 20, None], "min_samples_split": [2, 10, 50]},
+        quick_grid={"max_depth": [5, None]}),
+    "RF": ModelSpec(
+        "RF", lambda seed: RandomForestClassifier(criterion="gini", random_state=seed, n_jobs=1),
+        grid={"n_estimators": [50, 100, 200], "max_depth": [5, 10, 20, None]},
+        quick_grid={"n_estimators": [50], "max_depth": [10, None]}),
+    "SVM": ModelSpec(
+        "SVM", lambda seed: SVC(kernel="rbf", random_state=seed),
+        grid={"C": [0.1, 1, 10, 100], "gamma": ["scale", 0.01, 0.1, 1]},
+        quick_grid={"C": [1, 10]}),
+    "MLP": ModelSpec(
+        # sklearn's MLP: ReLU hidden layers, softmax output with cross-entropy, Adam;
+        # early stopping on a 10 % validation split of each training fold
+        "MLP", lambda seed: MLPClassifier(activation="relu", solver="adam", early_stopping=True,
+                                          validation_fraction=0.1, n_iter_no_change=10, max_iter=300,
+                                          random_state=seed),
+        grid={"hidden_layer_sizes": [(16,), (64,), (128,), (64, 32)], "batch_size": [8, 16, 32]},
+        quick_grid={"hidden_layer_sizes": [(32,)], "batch_size": [32]}),
+    "heuristic": ModelSpec("heuristic", lambda seed: ThresholdHeuristic(), kind="heuristic"),
+    "SPB": ModelSpec("SPB", lambda seed: SpeechPauseHeuristic(), kind="rule", tasks=("step1",)),
+}
+
+
+def model(name: str) -> ModelSpec:
+    """Return a model's spec by name (see :data:`MODELS`)."""
+    if name not in MODELS:
+        raise ValueError(f"unknown model {name!r}; choose one of {list(MODELS)}")
+    return MODELS[name]
