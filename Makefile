@@ -2,11 +2,13 @@
 #   make book   set up, fetch the data, execute every notebook, build the HTML book
 #   make test   set up, fetch the data, run the tests
 # Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2,
-#          TOPICUTILS_DATA=/path/to/dataset (use a local copy instead of downloading).
+#          FRESH=1 (forget cached experiment results first; they are keyed by data,
+#          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy).
 
 PYTHON ?= python3
 VENV ?= .venv
 QUICK ?= 0
+FRESH ?= 0
 N_JOBS ?=
 PYTEST_ARGS ?=
 
@@ -15,7 +17,7 @@ export PATH := $(BIN):$(PATH)
 STAMP := $(VENV)/.installed
 EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS))
 
-.PHONY: book notebooks html data test lab clean
+.PHONY: book notebooks html data test benchmark lab clean
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -34,6 +36,7 @@ else
 endif
 
 notebooks: data
+	$(if $(filter 1 true yes,$(FRESH)),rm -rf .cache/experiments)
 	$(BIN)/python -m topicutils.execute $(EXECUTE_FLAGS)
 
 html: $(STAMP)
@@ -45,6 +48,10 @@ book: notebooks
 
 test: data
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+benchmark: data
+	$(BIN)/python benchmarks/run.py $(if $(filter 1 true yes,$(QUICK)),--quick)
+	$(BIN)/python benchmarks/run.py --inference
 
 lab: data
 	$(BIN)/jupyter lab notebooks/

@@ -10,3 +10,6 @@ parts:
       - file: book/notebooks/03_models
       - file: book/notebooks/04_baselines
       - file: book/notebooks/05_two_step
+      - file: book/notebooks/06_sequential
+      - file: book/notebooks/07_feature_sets
+      - file: book/notebooks/08_feature_importance

@@ -85,8 +85,8 @@ results.record("03_models", table1=summary, n_seeds=len(runner.split_indices()),
 
 # %% [markdown]
 # ## Recap
-# - All four models are tuned and scored exactly as the paper describes; the table and
-#   the figures set our scores beside the paper's published ones.
+# - All four models are tuned and scored as the paper describes (our choices where it is
+#   silent are stated above); the table and figures set our scores beside the paper's.
 # - The gap between test and holdout scores measures how well a model carries over to a
 #   group it has never seen, the harder and more honest question for a robot.
 # - Whether the extra public session is included is a parameter (`VARIANT`).

@@ -12,6 +12,7 @@
 
 # %%
 from topicutils import results
+from topicutils.describe import rule_coverage
 from topicutils.experiments import GROUPS, Cell, grid, paper_runner
 from topicutils.models import model
 from topicutils.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
@@ -33,12 +34,16 @@ splits = runner.split_indices()
 # %% [markdown]
 # ## The robot's rule
 # The rule looks at two quantities the models never see: the speech time on the current
-# topic and the pause after the utterance. Most utterances after which a change was
-# *needed* do lie beyond both thresholds, but so do many after which it was not
-# appropriate.
+# topic and the pause after the utterance. The figure shows where each class lies against
+# its two thresholds, and the table how many utterances of each class the rule would
+# have answered with a change of topic.
 
 # %%
 plot_speech_pause(runner.rows("all"));
+
+# %%
+coverage = rule_coverage(runner.rows("all"))
+coverage
 
 # %% [markdown]
 # Scored like every model, on the test and holdout sets of each seed's split (the rule
@@ -81,7 +86,7 @@ side_by_side(score_summary(heuristic), index="model", columns=["group", "set"])
 plot_score_heatmap(heuristic_summary, title="feature-based heuristic, three classes: ours (paper, reference)");
 
 # %%
-results.record("04_baselines", spb_per_class=with_reference(spb_classes), spb=with_reference(score_summary(spb)),
+results.record("04_baselines", rule_coverage=coverage, spb_per_class=with_reference(spb_classes), spb=with_reference(score_summary(spb)),
                heuristic=heuristic_summary,
                rankings={f"{g} seed {s}": r for (g, s), r in rankings.items()});
 

@@ -93,7 +93,8 @@ results.record("05_two_step", table2=with_reference(score_summary(binary)), tabl
 
 # %% [markdown]
 # ## Recap
-# - Step 1, the robot's own question, is where the models beat its rule most clearly.
-# - Step 2, the urgency of a change, is the harder distinction.
+# - Step 1 is the robot's own question; Table 2 sets the models beside its rule on the
+#   same test and holdout sets.
+# - Step 2 asks how urgent a change is, from the rows where one is possible.
 # - Chaining the two steps gives a three-class decision that can be set directly beside
 #   the three-class models, per class and in its confusion matrix.

@@ -47,3 +47,32 @@ def csv_of(root: Path, session: str = SMALL_SESSIONS[0]) -> Path:
 def json_of(root: Path, session: str = SMALL_SESSIONS[0]) -> Path:
     """The sequential JSON of a session in a dataset folder."""
     return root / SEQUENTIAL_DIR / f"{session}{SEQUENTIAL_SUFFIX}"
+
+
+def synthetic_utterances(n_sessions: int = 6, per_session: int = 60, signal: float = 2.0, seed: int = 0):
+    """A small table shaped like load_utterances()'s, with the class planted in
+    ``acoustic_energy_max_before`` (shifted by ``signal`` std per class step) and, half as
+    strongly, in four more acoustic features."""
+    import numpy as np
+    import pandas as pd
+
+    from topicutils.features import FEATURE_COLUMNS, LABEL_DTYPE, LABELS
+
+    rng = np.random.default_rng(seed)
+    n = n_sessions * per_session
+    session = np.repeat([f"s{i:02d}" for i in range(n_sessions)], per_session)
+    speaker = rng.integers(0, 2, n)
+    codes = rng.choice(3, n, p=[0.6, 0.2, 0.2])
+    features = pd.DataFrame(rng.normal(size=(n, len(FEATURE_COLUMNS))), columns=list(FEATURE_COLUMNS))
+    features["acoustic_energy_max_before"] += signal * codes
+    for column in ("acoustic_energy_mean_before", "acoustic_pitch_max_before", "acoustic_energy_max_after",
+                   "acoustic_duration"):
+        features[column] += signal / 2 * codes
+    table = pd.DataFrame({
+        "session": session, "utterance": np.tile(np.arange(per_session), n_sessions), "group_size": 2,
+        "participant": [f"{s}/{a}" for s, a in zip(session, speaker)], "active": speaker,
+        "label": pd.Categorical(np.array(LABELS)[codes], dtype=LABEL_DTYPE),
+        "amount_speech": rng.uniform(0, 120, n), "duration_pause": rng.exponential(1.5, n),
+        "end": np.arange(n, dtype=float),
+    })
+    return pd.concat([table, features], axis=1)

@@ -6,11 +6,14 @@ from __future__ import annotations
 import ast
 
 import jupytext
+import pandas as pd
 import pytest
 
 from topicutils import results
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.execute import execute_notebook, notebook_sources
+from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS
+from topicutils.features import FEATURE_COLUMNS
 from topicutils.paths import PROJECT_ROOT
 
 SOURCES = notebook_sources()
@@ -18,7 +21,8 @@ REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 
 
 def test_there_are_notebooks():
-    assert [s.stem for s in SOURCES][:1] == ["01_data"]
+    assert [s.stem for s in SOURCES] == ["01_data", "02_features", "03_models", "04_baselines", "05_two_step",
+                                         "06_sequential", "07_feature_sets", "08_feature_importance"]
 
 
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
@@ -55,12 +59,92 @@ def check_01_data(recorded, data_dir):
     assert recorded["sessions_without_needed"] == 3
 
 
-CHECKS = {"01_data": check_01_data}
+def _records(recorded, key):
+    return pd.DataFrame(recorded[key])
+
+
+def check_02_features(recorded, data_dir):
+    counts = _records(recorded, "set_counts")
+    assert set(counts["task"]) == {"three_class", "step1", "step2"}
+    for (name, set_name), part in counts.groupby(["task", "set"]):
+        if set_name != "train":  # every set but the raw training rows is balanced
+            assert part["count"].nunique() == 1, (name, set_name)
+    assert 1 <= recorded["eligible_holdouts"] < 25
+    assert recorded["balancing_feature"] in FEATURE_COLUMNS
+
+
+def check_03_models(recorded, data_dir):
+    table = _records(recorded, "table1")
+    expected = {(g, m, s) for g in GROUPS for m in CLASSIC_MODELS + ("heuristic",) for s in ("test", "holdout")}
+    assert set(zip(table["group"], table["model"], table["set"])) == expected
+    assert table["mean"].between(0, 1).all() and table["paper_mean"].notna().all()
+    assert recorded["n_seeds"] == 1 and recorded["quick"] is True
+    rf = table[(table["model"] == "RF") & (table["group"] == "all") & (table["set"] == "test")]
+    assert rf["mean"].item() > 0.4  # above the 1/3 of chance
+    assert set(_records(recorded, "variant_comparison")["variant"]) == {"paper", "public"}
+
+
+def check_04_baselines(recorded, data_dir):
+    spb = _records(recorded, "spb_per_class")
+    assert set(spb["class"]) == {"not appropriate", "appropriate/needed"} and set(spb["set"]) == {"test", "holdout"}
+    assert spb.loc[spb["set"] == "test", "paper_mean"].notna().all()
+    assert all(len(features) == 3 for features in recorded["rankings"].values())
+    assert set(_records(recorded, "heuristic")["group"]) == set(GROUPS)
+
+
+def check_05_two_step(recorded, data_dir):
+    table2 = _records(recorded, "table2")
+    assert set(zip(table2["task"], table2["model"])) == {(t, m) for t in ("step1", "step2") for m in CLASSIC_MODELS} | {
+        ("step1", "SPB")}
+    rf = table2[(table2["model"] == "RF") & (table2["task"] == "step1") & (table2["set"] == "test")]
+    assert rf["mean"].item() > 0.6  # the paper: 0.74; chance: 0.5
+    assert set(_records(recorded, "table3")["class"]) == {"not appropriate", "appropriate/needed", "appropriate", "needed"}
+    assert set(_records(recorded, "table5")["class"]) == {"not appropriate", "appropriate", "needed"}
+    assert set(_records(recorded, "chained")["task"]) == {"two_step", "three_class"}
+
+
+def check_06_sequential(recorded, data_dir):
+    table1, table2 = _records(recorded, "table1"), _records(recorded, "table2")
+    models = set(CLASSIC_MODELS + SEQUENCE_MODELS)
+    assert set(table1["model"]) == models and set(table1["group"]) == set(GROUPS)
+    assert set(zip(table2["task"], table2["model"])) == {(t, m) for t in ("step1", "step2") for m in models}
+    gru = table2[(table2["model"] == "GRU") & (table2["task"] == "step1") & (table2["set"] == "test")]
+    assert gru["mean"].item() > 0.6  # the paper: 0.75; chance: 0.5
+    assert all(epochs >= 1 for epochs in recorded["epochs"].values())
+
+
+def check_07_feature_sets(recorded, data_dir):
+    summary = _records(recorded, "summary")
+    assert set(summary["features"]) == {"acoustic", "kinect", "top20", "all"}
+    assert set(summary["model"]) == set(CLASSIC_MODELS + SEQUENCE_MODELS) and set(summary["task"]) == {"step1", "step2"}
+    assert summary["paper_mean"].notna().all() and recorded["top_k"] == 5
+
+
+def check_08_feature_importance(recorded, data_dir):
+    curves = _records(recorded, "curves")
+    assert curves.groupby(["task", "seed"])["step"].max().eq(recorded["top_k"]).all()
+    assert recorded["shap_additivity"] < 1e-6  # SHAP values add up to the forest's probabilities
+    shares = recorded["share_before"]
+    assert all(0 <= v <= 1 for v in shares.values())
+    assert len(_records(recorded, "gru_profile")) == 17
+
+
+CHECKS = {"01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
+          "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
+          "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance}
+
+
+@pytest.fixture(scope="module")
+def book_cache(tmp_path_factory):
+    """One experiment cache for all notebooks, as in a book build: later chapters reuse
+    the cells and rankings of earlier ones."""
+    return tmp_path_factory.mktemp("book-cache")
 
 
 @pytest.mark.notebooks
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
-def test_notebook_runs_quick_and_records_its_numbers(source, tmp_path, real_data):
+def test_notebook_runs_quick_and_records_its_numbers(source, tmp_path, real_data, book_cache, monkeypatch):
+    monkeypatch.setenv("TOPICUTILS_CACHE", str(book_cache))
     execute_notebook(source, tmp_path / f"{source.stem}.ipynb", {"QUICK": True, "N_JOBS": 2})
     assert source.stem in CHECKS, f"no check of what {source.stem} records"
     CHECKS[source.stem](results.read(source.stem), real_data)

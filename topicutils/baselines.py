@@ -59,7 +59,7 @@ class ThresholdHeuristic(ClassifierMixin, BaseEstimator):
     ``n_thresholds`` quantiles of the training values, with every assignment of classes
     to intervals that uses each class; the best macro F1 on the training rows wins."""
 
-    def __init__(self, feature: str | int = 0, n_thresholds: int = 50):
+    def __init__(self, feature: str | int = 0, n_thresholds: int = 100):
         self.feature = feature
         self.n_thresholds = n_thresholds
 

@@ -99,3 +99,12 @@ def data_issues(data_dir: str | os.PathLike | None = None) -> pd.DataFrame:
          "kept as NaN; Sequences.complete flags the row"),
     ]
     return pd.DataFrame(rows, columns=["issue", "count", "where", "treatment"])
+
+
+def rule_coverage(utterances: pd.DataFrame, speech: float = 60.0, pause: float = 2.0) -> pd.DataFrame:
+    """Per class, how many utterances the robot's rule (speech time ≥ ``speech`` and pause
+    ≥ ``pause``) would have answered with a topic change, and their share."""
+    flagged = (utterances["amount_speech"] >= speech) & (utterances["duration_pause"] >= pause)
+    grouped = flagged.groupby(utterances["label"], observed=True)
+    return pd.DataFrame({"utterances": grouped.size(), "rule says change": grouped.sum(),
+                         "share": grouped.mean().round(3)})

@@ -34,10 +34,12 @@ from sklearn.model_selection import GridSearchCV, StratifiedKFold, cross_validat
 from tqdm.auto import tqdm
 
 from topicutils.dataset import PAPER_VARIANT, load_utterances
-from topicutils.features import feature_set
+from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
 from topicutils.models import ModelSpec, model
 from topicutils.paths import cache_dir
 from topicutils.preprocessing import make_preprocessor, preprocessing_steps
+from topicutils.recurrent import SequenceScaler, sequence_column, wide_sequences
+from topicutils.sequences import load_sequences
 from topicutils.sampling import make_balancer
 from topicutils.selection import forward_selection
 from topicutils.splits import PaperSplit, Split
@@ -50,6 +52,7 @@ TWO_STEP = "two_step"
 VARIANTS = {"paper": PAPER_VARIANT, "public": {}}
 #: The paper's models of Tables 1 and 2 that are fitted (the baselines are separate).
 CLASSIC_MODELS = ("DT", "RF", "SVM", "MLP")
+SEQUENCE_MODELS = ("LSTM", "GRU")
 GROUPS = ("2-person", "3-person", "all")
 
 
@@ -112,24 +115,43 @@ class ExperimentRunner:
         Parallel jobs of the grid search, the CV refit and the selection.
     use_cache : bool
         Reuse cells and rankings computed before with the same data, settings and code.
+    data_dir : path, optional
+        Dataset folder the sequences are read from (default: as :func:`topicutils.paths.data_dir`).
+    sequences : DataFrame, optional
+        Wide ``signal@step`` table aligned row for row with ``utterances``, for sequence
+        models (default: the dataset's 4 Hz features, loaded when first needed).
     """
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
                  cv: int = 5, unseen: str = "global", min_std: float | None = 1e-6, n_jobs: int | None = None,
-                 use_cache: bool = True):
+                 use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None):
         self.utterances = utterances.reset_index(drop=True)
         self.splitter = splitter if splitter is not None else PaperSplit()
         self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
         self.n_jobs, self.use_cache = n_jobs, use_cache
         self._splits: dict[str, list[Split]] = {}
-        data = pd.util.hash_pandas_object(self.utterances.drop(columns="label"), index=True).sum()
-        self._key = dict(data=int(data), splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
+        self._rows: dict[str, pd.DataFrame] = {}
+        self._sequences = None if sequences is None else sequences.set_axis(self.utterances.index)
+        self.data_dir = data_dir  # where the sequences are read, for sequence models
+        data = [int(pd.util.hash_pandas_object(self.utterances.astype({"label": str}), index=True).sum())]
+        if sequences is not None:
+            data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
+        self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
                          unseen=unseen, min_std=min_std, code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
     def rows(self, group: str) -> pd.DataFrame:
-        """The utterances of a group of sessions, indexed from 0."""
-        return select_group(self.utterances, group).reset_index(drop=True)
+        """The utterances of a group of sessions, indexed from 0 (memoised)."""
+        if group not in self._rows:
+            self._rows[group] = select_group(self.utterances, group).reset_index(names="utterance_row")
+        return self._rows[group]
+
+    def sequence_table(self) -> pd.DataFrame:
+        """The 4 Hz sequences of every utterance as a wide ``signal@step`` table (loaded once)."""
+        if self._sequences is None:
+            sequences = load_sequences(self.utterances, self.data_dir)
+            self._sequences = wide_sequences(sequences.values, sequences.signals, index=self.utterances.index)
+        return self._sequences
 
     def split_indices(self, group: str = "all") -> range:
         """Indices of the splits drawn for a group."""
@@ -146,7 +168,11 @@ class ExperimentRunner:
         rows = self.rows(group)
         view = self.splits(group)[split].for_task(rows["label"], task(task_name))
         _, y = task(task_name).select(rows)
-        return view, rows[columns + ["participant"] + RULE_COLUMNS], y.reindex(rows.index)
+        wide = [c for c in columns if "@" in c]
+        X = rows[[c for c in columns if "@" not in c] + ["participant"] + RULE_COLUMNS]
+        if wide:
+            X = pd.concat([self.sequence_table().loc[rows["utterance_row"], wide].set_axis(rows.index), X], axis=1)
+        return view, X, y.reindex(rows.index)
 
     # -- caching ---------------------------------------------------------------------
     def _cached(self, kind: str, key: dict, compute):
@@ -178,9 +204,38 @@ class ExperimentRunner:
         """The first ``n_select`` features of the selection, in the order they were chosen."""
         return self.selection_table(group, split, task_name, features)["feature"].tolist()
 
-    def columns(self, features: str) -> list[str]:
-        """The columns of a named feature set."""
-        return feature_set(features)
+    def columns(self, features: str, inputs: str = "aggregated") -> list[str]:
+        """The columns of a named feature set (``all``, ``acoustic``, ``kinect``)."""
+        return self._for_inputs(feature_set(features), inputs)
+
+    @staticmethod
+    def _for_inputs(aggregated: list[str], inputs: str) -> list[str]:
+        """Aggregated columns as a model reads them: as they are, or for sequence models
+        the signals they summarise at every step, followed by the aggregated features
+        (which only the balancing reads)."""
+        if inputs == "aggregated":
+            return aggregated
+        signals = list(dict.fromkeys(s for s in map(sequence_signal, aggregated) if s is not None))
+        return [sequence_column(s, t) for t in range(len(SEQUENCE_OFFSETS)) for s in signals] + list(FEATURE_COLUMNS)
+
+    def cell_columns(self, cell: Cell, task_name: str, inputs: str = "aggregated") -> list[str]:
+        """The columns a cell's model reads for a task. ``top<k>`` is the first k features of
+        the forward selection on that split's training rows for that task; for sequence
+        models, the sequential signals of those features (the utterance's duration has none)."""
+        if cell.features.startswith("top"):
+            k = int(cell.features.removeprefix("top"))
+            aggregated = self.selection_table(cell.group, cell.split, task_name, "all", n=k)["feature"].tolist()
+            return self._for_inputs(aggregated, inputs)
+        return self.columns(cell.features, inputs)
+
+    def balance_feature(self, cell: Cell, task_name: str) -> str:
+        """The feature the selective oversampling reads: the highest-ranked of the
+        forward selection that the cell's feature set contains."""
+        allowed = set(self.cell_columns(cell, task_name))
+        for feature in self.ranking(cell.group, cell.split, task_name):
+            if feature in allowed:
+                return feature
+        return self.selection_table(cell.group, cell.split, task_name, cell.features, n=1)["feature"].iloc[0]
 
     def set_counts(self, group: str, split: int, tasks=("three_class", "step1", "step2")) -> pd.DataFrame:
         """Class counts of every set of a split, per task: the training rows before and
@@ -202,24 +257,29 @@ class ExperimentRunner:
     # -- fitting ---------------------------------------------------------------------
     def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str, seed: int) -> Pipeline:
         """The model's full pipeline: preprocessing, balancing, the model."""
-        return Pipeline(preprocessing_steps(columns, unseen=self.unseen, min_std=self.min_std) + [
+        if spec.inputs == "sequence":
+            scaling = [("scale", SequenceScaler(len(SEQUENCE_OFFSETS), unseen=self.unseen, min_std=self.min_std))]
+        else:
+            scaling = preprocessing_steps(columns, unseen=self.unseen, min_std=self.min_std)
+        return Pipeline(scaling + [
             ("balance", make_balancer(balance_on, random_state=seed)),
             ("model", spec.make(seed)),
         ]).set_output(transform="pandas")
 
     def members(self, spec: ModelSpec, cell: Cell, task_name: str):
         """Fit a model for one task; return its fitted members, chosen parameters and CV score."""
-        columns = self.columns(cell.features)
+        columns = self.cell_columns(cell, task_name, spec.inputs)
         view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
         X_train, y_train = X.iloc[view.train], y.iloc[view.train].astype(str)
         if spec.kind == "rule":
             return [spec.make(view.seed).fit(X_train, y_train)], {}, np.nan
-        ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
-        pipe = self.pipeline(spec, columns, ranking[0], view.seed)
+        balance_on = self.balance_feature(cell, task_name)
         if spec.kind == "heuristic":
-            fitted = [self.pipeline(spec, columns, ranking[0], view.seed).set_params(model__feature=f).fit(X_train, y_train)
+            ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
+            fitted = [self.pipeline(spec, columns, balance_on, view.seed).set_params(model__feature=f).fit(X_train, y_train)
                       for f in ranking[:3]]
             return fitted, {"features": ranking[:3]}, np.nan
+        pipe = self.pipeline(spec, columns, balance_on, view.seed)
         folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
         search = GridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, scoring="f1_macro", n_jobs=self.n_jobs,
                               refit=False, error_score="raise").fit(X_train, y_train)
@@ -249,7 +309,9 @@ class ExperimentRunner:
 
     def _score(self, cell: Cell, task_name: str, members, extra: dict) -> list[dict]:
         scored_task = "three_class" if task_name == TWO_STEP else task_name
-        columns = self.columns(cell.features)
+        inputs = model(cell.model).inputs
+        used = ("step1", "step2") if task_name == TWO_STEP else (task_name,)
+        columns = list(dict.fromkeys(c for t in used for c in self.cell_columns(cell, t, inputs)))
         view, X, y = self.task_data(cell.group, cell.split, scored_task, columns)
         classes = task(scored_task).classes
         rows = []
@@ -294,4 +356,4 @@ def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, 
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     splitter = PaperSplit(n_repeats=n_seeds or (1 if quick else 5), random_state=seed)
     return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), splitter, quick=quick, n_jobs=n_jobs,
-                            **settings)
+                            data_dir=data_dir, **settings)

@@ -16,6 +16,7 @@ from sklearn.svm import SVC
 from sklearn.tree import DecisionTreeClassifier
 
 from topicutils.baselines import SpeechPauseHeuristic, ThresholdHeuristic
+from topicutils.recurrent import RecurrentClassifier
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,7 @@ class ModelSpec:
     quick_grid: dict = field(default_factory=dict)
     kind: str = "learned"
     tasks: tuple[str, ...] = ("three_class", "step1", "step2")
+    inputs: str = "aggregated"  # or "sequence": the 4 Hz features, as a wide signal@step table
 
     def param_grid(self, quick: bool) -> dict:
         """The grid to search, with the pipeline's ``model__`` prefix."""
@@ -60,6 +62,16 @@ MODELS = {
                                           random_state=seed),
         grid={"hidden_layer_sizes": [(16,), (64,), (128,), (64, 32)], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_layer_sizes": [(32,)], "batch_size": [32]}),
+    "LSTM": ModelSpec(
+        "LSTM", lambda seed: RecurrentClassifier(cell="lstm", random_state=seed),
+        grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
+        quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
+        inputs="sequence"),
+    "GRU": ModelSpec(
+        "GRU", lambda seed: RecurrentClassifier(cell="gru", random_state=seed),
+        grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
+        quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
+        inputs="sequence"),
     "heuristic": ModelSpec("heuristic", lambda seed: ThresholdHeuristic(), kind="heuristic"),
     "SPB": ModelSpec("SPB", lambda seed: SpeechPauseHeuristic(), kind="rule", tasks=("step1",)),
 }

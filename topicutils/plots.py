@@ -12,7 +12,7 @@ from topicutils.describe import session_summary, topic_index
 from topicutils.features import LABELS
 
 #: One colour per class, used by every figure: calm to urgent.
-LABEL_COLORS = dict(zip(LABELS, ("#4C72B0", "#DD8452", "#C44E52")))
+LABEL_COLORS = dict(zip(LABELS, ("#4C72B0", "#DD8452", "#C44E52"))) | {"appropriate/needed": "#8C5A9E"}
 
 
 def _label_legend(ax: plt.Axes, **kwargs) -> None:
@@ -242,6 +242,99 @@ def plot_speech_pause(utterances: pd.DataFrame, speech: float = 60.0, pause: flo
     ax.text(speech * 1.05, ax.get_ylim()[1] * 0.5, "rule: change topic", fontsize=8)
     ax.set(yscale="log", xlabel="speech time on the current topic (s)", ylabel="pause after the utterance (s)")
     ax.legend(frameon=False, fontsize=8)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_learning_curves(histories: dict[str, list[dict]]) -> plt.Figure:
+    """Training and validation loss, and validation macro F1, per epoch of single fits
+    (``{name: model.history_}``); the kept epoch (lowest validation loss) is marked."""
+    fig, (loss_ax, f1_ax) = plt.subplots(1, 2, figsize=(10, 3.4))
+    for (name, history), color in zip(histories.items(), sns.color_palette("Set1")):
+        table = pd.DataFrame(history)
+        loss_ax.plot(table["epoch"], table["train_loss"], color=color, ls=":", label=f"{name}, training")
+        loss_ax.plot(table["epoch"], table["val_loss"], color=color, label=f"{name}, validation")
+        best = table.loc[table["val_loss"].idxmin()]
+        loss_ax.plot(best["epoch"], best["val_loss"], "o", color=color)
+        f1_ax.plot(table["epoch"], table["val_f1"], color=color, label=name)
+    loss_ax.set(xlabel="epoch", ylabel="cross-entropy", title="loss (dot: the epoch kept)")
+    f1_ax.set(xlabel="epoch", ylabel="macro F1", title="validation macro F1")
+    loss_ax.legend(frameon=False, fontsize=7)
+    f1_ax.legend(frameon=False, fontsize=7)
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_feature_sets(summary: pd.DataFrame, order=("acoustic", "kinect", "top20", "all")) -> plt.Figure:
+    """Grouped bars of macro F1 (± std) per model and feature set, one panel per task (rows)
+    and set (columns), with the paper's (reference) scores as black ticks."""
+    tasks = sorted(summary["task"].unique())
+    sets = [s for s in ("test", "holdout") if s in set(summary["set"])]
+    fig, grid_axes = plt.subplots(len(tasks), len(sets), figsize=(5.5 * len(sets), 3.4 * len(tasks)), sharey=True,
+                                  squeeze=False)
+    panels = [(t, s) for t in tasks for s in sets]
+    axes = [grid_axes.ravel()]
+    order = [f for f in order if f in set(summary["features"])] + sorted(set(summary["features"]) - set(order))
+    models = list(dict.fromkeys(summary["model"]))
+    width = 0.8 / len(order)
+    for ax, (task_name, set_name) in zip(axes[0], panels):
+        part = summary[(summary["task"] == task_name) & (summary["set"] == set_name)]
+        for k, (features, color) in enumerate(zip(order, sns.color_palette("Set2"))):
+            rows = part[part["features"] == features].set_index("model").reindex(models)
+            x = np.arange(len(models)) + (k - (len(order) - 1) / 2) * width
+            ax.bar(x, rows["mean"], width, yerr=rows["std"], color=color, label=features, capsize=2)
+            ax.plot(x, rows["paper_mean"], "_", color="k", ms=9, mew=2, label="paper" if k == 0 else None)
+        ax.set(xticks=range(len(models)), xticklabels=models, title=f"{task_name}, {set_name} set", ylim=(0, 1))
+        ax.axhline(0.5, color="0.8", lw=0.8, zorder=0)
+        ax.set_ylabel("macro F1")
+    axes[0][-1].legend(frameon=False, fontsize=7, ncol=2)
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_selection_curves(curves: pd.DataFrame) -> plt.Figure:
+    """Cross-validated macro F1 after each step of the forward selection, one line per
+    seed, one panel per task."""
+    tasks = curves["task"].unique()
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.2), squeeze=False)
+    for ax, name in zip(axes[0], tasks):
+        sns.lineplot(curves[curves["task"] == name], x="step", y="score", hue="seed", palette="crest", marker="o",
+                     ms=4, ax=ax, legend=ax is axes[0][-1])
+        ax.set(title=name, xlabel="number of features", ylabel="CV macro F1 (RBF SVM)" if ax is axes[0][0] else "")
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_importance_bars(importance: pd.DataFrame, top: int = 15, title: str = "") -> plt.Figure:
+    """Horizontal bars of mean |SHAP| per class for the ``top`` features."""
+    shown = importance.head(top)
+    fig, ax = plt.subplots(figsize=(8, 0.32 * len(shown) + 1.2))
+    left = np.zeros(len(shown))
+    for column in shown.columns:
+        ax.barh(shown.index, shown[column], left=left, color=LABEL_COLORS.get(column), label=column)
+        left += shown[column].to_numpy()
+    ax.invert_yaxis()
+    ax.set(xlabel="mean |SHAP value|, stacked over classes", title=title)
+    ax.title.set_fontsize(9)
+    ax.legend(frameon=False, fontsize=7)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_time_profile(profile: pd.DataFrame, title: str = "") -> plt.Figure:
+    """Mean |SHAP| per time step and class around the utterance's end."""
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for column in profile.columns:
+        ax.plot(profile.index, profile[column], marker="o", ms=4, color=LABEL_COLORS.get(column), label=column)
+    ax.axvline(0, color="0.3", ls="--", lw=1)
+    ax.set(xlabel="seconds from the utterance's end", ylabel="mean |SHAP|, summed over signals", title=title)
+    ax.title.set_fontsize(9)
+    ax.legend(frameon=False, fontsize=7)
     sns.despine(ax=ax)
     fig.tight_layout()
     return fig

@@ -35,6 +35,26 @@ _PER_CLASS = {
 }
 
 
+# Tables 6 and 7: two-step binary classification, all sessions, per feature set.
+_SETS = ("acoustic", "kinect", "top20", "all")
+_TABLE6 = {  # step 1: not appropriate vs appropriate/needed
+    "DT": ("0.72±0.02 (0.78±0.03)", "0.54±0.03 (0.54±0.04)", "0.72±0.01 (0.75±0.02)", "0.70±0.03 (0.77±0.02)"),
+    "RF": ("0.74±0.02 (0.76±0.02)", "0.58±0.02 (0.56±0.06)", "0.74±0.01 (0.76±0.02)", "0.74±0.02 (0.79±0.01)"),
+    "SVM": ("0.73±0.01 (0.78±0.01)", "0.54±0.01 (0.54±0.02)", "0.72±0.01 (0.75±0.00)", "0.68±0.01 (0.72±0.01)"),
+    "MLP": ("0.73±0.01 (0.78±0.01)", "0.56±0.02 (0.56±0.03)", "0.72±0.02 (0.76±0.01)", "0.70±0.03 (0.74±0.03)"),
+    "LSTM": ("0.74±0.01 (0.78±0.02)", "0.58±0.02 (0.51±0.05)", "0.75±0.02 (0.75±0.01)", "0.74±0.03 (0.74±0.02)"),
+    "GRU": ("0.76±0.01 (0.77±0.02)", "0.61±0.02 (0.49±0.04)", "0.76±0.01 (0.76±0.01)", "0.75±0.01 (0.74±0.03)"),
+}
+_TABLE7 = {  # step 2: appropriate vs needed
+    "DT": ("0.59±0.03 (0.54±0.04)", "0.54±0.03 (0.51±0.03)", "0.57±0.04 (0.47±0.06)", "0.58±0.06 (0.53±0.06)"),
+    "RF": ("0.60±0.01 (0.57±0.06)", "0.54±0.03 (0.46±0.05)", "0.57±0.04 (0.53±0.09)", "0.61±0.03 (0.50±0.05)"),
+    "SVM": ("0.59±0.02 (0.58±0.03)", "0.56±0.02 (0.47±0.02)", "0.51±0.03 (0.55±0.02)", "0.59±0.02 (0.50±0.03)"),
+    "MLP": ("0.58±0.03 (0.57±0.05)", "0.56±0.04 (0.47±0.03)", "0.54±0.05 (0.50±0.09)", "0.57±0.02 (0.45±0.05)"),
+    "LSTM": ("0.61±0.02 (0.57±0.06)", "0.53±0.02 (0.49±0.05)", "0.55±0.03 (0.44±0.03)", "0.57±0.03 (0.50±0.04)"),
+    "GRU": ("0.59±0.03 (0.54±0.04)", "0.50±0.01 (0.42±0.08)", "0.51±0.06 (0.44±0.04)", "0.58±0.02 (0.45±0.05)"),
+}
+
+
 def _parse(cell: str) -> list[tuple[str, float, float]]:
     test, holdout = cell.replace(")", "").split(" (")
     return [(name, *map(float, value.split("±"))) for name, value in (("test", test), ("holdout", holdout))]
@@ -42,12 +62,19 @@ def _parse(cell: str) -> list[tuple[str, float, float]]:
 
 def paper_scores() -> pd.DataFrame:
     """Return every published macro or per-class F1 as a tidy table with columns
-    ``table, task, group, model, set, class, mean, std`` (``class`` is ``macro`` for macro F1)."""
+    ``table, task, group, model, features, set, class, mean, std`` (``class`` is ``macro``
+    for macro F1; where two tables give the same score, the one with a std comes first)."""
     rows = [("Table 1", "three_class", group, m, s, "macro", mean, std)
             for m, cells in _TABLE1.items() for group, cell in zip(_GROUPS, cells) for s, mean, std in _parse(cell)]
+    sets = [(table, t, "all", m, s, "macro", mean, std, features)
+            for table, t, source in (("Table 6", "step1", _TABLE6), ("Table 7", "step2", _TABLE7))
+            for m, cells in source.items() for features, cell in zip(_SETS, cells) for s, mean, std in _parse(cell)]
     rows += [("Table 2", t, "all", m, "test", "macro", v, None) for t, scores in _TABLE2.items() for m, v in scores.items()]
     number = {("step1", "RF"): "Table 3", ("step2", "RF"): "Table 3", ("step1", "SPB"): "Table 4",
               ("three_class", "RF"): "Table 5"}
     rows += [(number[key], key[0], "all", key[1], "test", c, mean, std)
              for key, classes in _PER_CLASS.items() for c, (mean, std) in classes.items()]
-    return pd.DataFrame(rows, columns=["table", "task", "group", "model", "set", "class", "mean", "std"])
+    columns = ["table", "task", "group", "model", "set", "class", "mean", "std"]
+    table = pd.DataFrame(rows, columns=columns).assign(features="all")
+    table = pd.concat([pd.DataFrame(sets, columns=columns + ["features"]), table], ignore_index=True)
+    return table[["table", "task", "group", "model", "features", "set", "class", "mean", "std"]]

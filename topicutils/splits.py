@@ -21,6 +21,7 @@ that both steps of the two-step classification share one split and can be chaine
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
@@ -54,7 +55,7 @@ class Split:
         ``labels`` are the three annotated classes of the rows the split was drawn on."""
         target = labels.astype(str).map(task.mapping).to_numpy()
         used = pd.notna(target)
-        rng = np.random.default_rng([self.seed, len(task.name)])
+        rng = np.random.default_rng([self.seed, zlib.crc32(task.name.encode())])  # its own stream per task
 
         def restrict(positions: np.ndarray, balance: bool) -> np.ndarray:
             positions = positions[used[positions]]

@@ -35,7 +35,7 @@ def class_summary(results: pd.DataFrame, by: list[str] = KEYS) -> pd.DataFrame:
 def with_reference(summary: pd.DataFrame) -> pd.DataFrame:
     """Add the paper's mean and std (columns ``paper_mean``, ``paper_std``) where it has them."""
     reference = paper_scores().drop(columns="table").rename(columns={"mean": "paper_mean", "std": "paper_std"})
-    keys = [k for k in ["task", "group", "model", "set", "class"] if k in summary.columns]
+    keys = [k for k in ["task", "group", "model", "features", "set", "class"] if k in summary.columns]
     return summary.merge(reference.drop_duplicates(keys), on=keys, how="left")
 
 

@@ -1,0 +1,122 @@
+"""Time the experiments behind the book's Tables 1–5, quick and full, from an empty cache.
+
+    python benchmarks/run.py            # full run: 5 seeds, full grids
+    python benchmarks/run.py --quick    # the quick variant CI builds
+    python benchmarks/run.py --inference
+    python benchmarks/run.py --cell GRU:step1   # one full-grid cell (all sessions, first split)
+
+Writes ``benchmarks/results/<variant>.json`` with the wall time of each stage and of every
+cell (seconds), the machine's core count and the settings, so a later run can be compared.
+``--inference`` times one decision (one utterance) of each fitted model, p50/p99.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def _stages(runner):
+    from topicutils.experiments import CLASSIC_MODELS, GROUPS, grid
+
+    splits = runner.split_indices()
+    return {
+        "selection (all groups and tasks)": [("selection", g, s, t) for g in GROUPS for s in splits for t in ("three_class",)]
+        + [("selection", "all", s, t) for s in splits for t in ("step1", "step2")],
+        "Table 1 (three classes, 4 models + heuristic, 3 groups)": grid(GROUPS, CLASSIC_MODELS + ("heuristic",), splits),
+        "Tables 2-3 (two steps, 4 models + SPB, all sessions)": grid(["all"], CLASSIC_MODELS, splits, tasks=("step1", "step2"))
+        + grid(["all"], ["SPB"], splits, tasks=("step1",)),
+    }
+
+
+def run(quick: bool, n_jobs: int) -> dict:
+    """Run every stage from an empty cache and return the timings."""
+    from topicutils.experiments import paper_runner
+
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["TOPICUTILS_CACHE"] = cache
+        runner = paper_runner("paper", quick=quick, n_jobs=n_jobs)
+        timings, cells = {}, []
+        for stage, items in _stages(runner).items():
+            start = time.perf_counter()
+            for item in items:
+                t0 = time.perf_counter()
+                if isinstance(item, tuple):
+                    runner.selection_table(*item[1:])
+                else:
+                    runner.run_cell(item)
+                    cells.append(dict(cell=repr(item), seconds=round(time.perf_counter() - t0, 2)))
+            timings[stage] = round(time.perf_counter() - start, 1)
+            print(f"{stage}: {timings[stage]} s", flush=True)
+    return dict(quick=quick, n_jobs=n_jobs, cores=os.cpu_count(), machine=platform.machine(),
+                total_seconds=round(sum(timings.values()), 1), stages=timings, cells=cells)
+
+
+def inference(n_jobs: int, repeats: int = 300) -> dict:
+    """Fit each model once (quick grids) and time single-utterance predictions."""
+    from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, Cell, paper_runner
+    from topicutils.models import model
+
+    runner = paper_runner("paper", quick=True, n_jobs=n_jobs)
+    timings = {}
+    for name in CLASSIC_MODELS + SEQUENCE_MODELS + ("heuristic",):
+        view, X, _ = runner.task_data("all", 0, "three_class", runner.columns("all", model(name).inputs))
+        one = X.iloc[view.evaluate["test"][:1]]
+        member = runner.members(model(name), Cell("all", 0, name), "three_class")[0][0]
+        seconds = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            member.predict(one)
+            seconds.append(time.perf_counter() - start)
+        timings[name] = dict(p50_ms=round(1000 * float(np.percentile(seconds, 50)), 3),
+                             p99_ms=round(1000 * float(np.percentile(seconds, 99)), 3))
+        print(name, timings[name], flush=True)
+    return dict(repeats=repeats, one_decision=timings)
+
+
+def one_cell(spec: str, n_jobs: int) -> dict:
+    """Time one full-grid cell, ``MODEL:TASK`` on all sessions and the first split."""
+    from topicutils.experiments import Cell, paper_runner
+
+    name, task_name = spec.split(":")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["TOPICUTILS_CACHE"] = cache
+        runner = paper_runner("paper", n_jobs=n_jobs)
+        runner.ranking("all", 0, task_name)  # the selection is timed apart
+        start = time.perf_counter()
+        results = runner.run_cell(Cell("all", 0, name, (task_name,)))
+        seconds = time.perf_counter() - start
+    print(f"{spec}: {seconds:.1f} s", flush=True)
+    return dict(cell=spec, seconds=round(seconds, 1), best_params=results["best_params"].iloc[0], n_jobs=n_jobs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--inference", action="store_true")
+    parser.add_argument("--cell", metavar="MODEL:TASK", help="time one full-grid cell, e.g. GRU:step1")
+    parser.add_argument("--n-jobs", type=int, default=2)
+    args = parser.parse_args()
+    RESULTS.mkdir(exist_ok=True)
+    if args.inference:
+        report, name = inference(args.n_jobs), "inference"
+    elif args.cell:
+        report, name = one_cell(args.cell, args.n_jobs), f"cell-{args.cell.replace(':', '-')}"
+    else:
+        report, name = run(args.quick, args.n_jobs), "quick" if args.quick else "full"
+    report["date"] = time.strftime("%Y-%m-%d")
+    (RESULTS / f"{name}.json").write_text(json.dumps(report, indent=2))
+    print(f"written {RESULTS / f'{name}.json'}")
+
+
+if __name__ == "__main__":
+    main()

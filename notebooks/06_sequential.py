@@ -1,0 +1,86 @@
+# %% [markdown]
+# # Sequence models: LSTM and GRU on the 4 Hz features (Tables 1 and 2)
+#
+# Aggregating each feature over 2 s windows throws away how it moves. The paper's second
+# approach (Hadjiantonis et al., 2024, Sec. IV-C) feeds recurrent networks the same signals
+# sampled at 4 Hz, 17 steps from 2 s before to 2 s after the end of the utterance: an LSTM
+# and a GRU with one recurrent layer, whose last state feeds a softmax layer, with a
+# dropout of 0.1 on the inputs and on the recurrent connections. Everything else is as for
+# the classic models: the same splits, the same per-participant normalisation (pooled
+# over the time steps of each signal), the same balancing inside each fit, the same grid
+# search and scoring. This chapter adds their rows to Tables 1 and 2.
+
+# %%
+import pandas as pd
+
+from topicutils import results
+from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, Cell, grid, paper_runner
+from topicutils.models import model
+from topicutils.plots import plot_learning_curves, plot_score_heatmap, plot_scores_vs_paper
+from topicutils.tables import best_params, score_summary, side_by_side, with_reference
+
+# %% tags=["parameters"]
+QUICK: bool = False  # one grid point, few epochs and one seed, for CI
+SEED: int = 0  # first seed of the paper's split
+N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
+N_JOBS: int = 2  # parallel fits of the grid searches (each fit uses one torch thread)
+VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
+UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+
+# %%
+results.reset("06_sequential")
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+splits = runner.split_indices()
+
+# %% [markdown]
+# ## One fit, epoch by epoch
+# Each fit holds out a stratified tenth of its training rows and stops when their loss
+# has not improved for a while, keeping the best epoch's weights (the paper stops early
+# on its validation fold; scikit-learn's MLP does the same as here). The curves of one GRU
+# and one LSTM fit on the first split, with the first grid point:
+
+# %%
+fits = {name: runner.members(model(name), Cell("all", 0, name), "three_class")[0][0][-1] for name in SEQUENCE_MODELS}
+plot_learning_curves({name: fit.history_ for name, fit in fits.items()});
+
+# %% [markdown]
+# ## Table 1: three classes, all six models
+# The classic models' cells come from the cache of the models chapter (or are computed
+# here if it has not run).
+
+# %%
+three_class = runner.run(grid(GROUPS, CLASSIC_MODELS + SEQUENCE_MODELS, splits))
+table1 = with_reference(score_summary(three_class))
+side_by_side(score_summary(three_class), index="model", columns=["group", "set"])
+
+# %%
+plot_scores_vs_paper(table1);
+
+# %% [markdown]
+# ## Table 2: both binary steps, all six models
+
+# %%
+steps = runner.run(grid(["all"], CLASSIC_MODELS + SEQUENCE_MODELS, splits, tasks=("step1", "step2")))
+binary = steps[steps["task"].isin(["step1", "step2"])]
+table2 = with_reference(score_summary(binary))
+side_by_side(score_summary(binary), index="model", columns=["task", "set"])
+
+# %%
+plot_score_heatmap(table2, columns="task", title="two-step binary classification, all sessions: ours (paper, reference)");
+
+# %% [markdown]
+# The settings the grid searches chose for the sequence models:
+
+# %%
+best_params(pd.concat([three_class, binary])[lambda t: t["model"].isin(SEQUENCE_MODELS)])
+
+# %%
+results.record("06_sequential", table1=table1, table2=table2,
+               epochs={name: fit.n_epochs_ for name, fit in fits.items()});
+
+# %% [markdown]
+# ## Recap
+# - The LSTM and GRU see the 17 samples of 47 signals; their recurrent dropout is our own
+#   variational cell (`topicutils.recurrent`), as PyTorch's fused layers have none.
+# - They run through the same runner, splits and scoring as the classic models, so their
+#   rows in Tables 1 and 2 compare like with like.

@@ -1,0 +1,74 @@
+# %% [markdown]
+# # Which features: acoustic, Kinect, the top twenty, or all (Tables 6 and 7)
+#
+# Which kind of signal tells the robot when to move on? The paper answers with the
+# two-step binary classification on all sessions and four feature sets (Hadjiantonis et
+# al., 2024, Sec. V-F, Tables 6 and 7): the acoustic features only, the Kinect features
+# only (body, hands, head), the first twenty of the forward greedy selection, and all of
+# them. Here every model is run on each set, with the same splits and protocol as before.
+#
+# The top-twenty set is chosen per split and per step, by the forward selection on that
+# split's training rows only. For the sequence models, a selected aggregated feature
+# stands for the 4 Hz signal it summarises (`acoustic_energy_max_after` → the signal
+# `acoustic_energy_max`, all 17 steps); the utterance's duration has no such signal and is
+# left out; several selected features may share one signal.
+
+# %%
+from topicutils import results
+from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, grid, paper_runner
+from topicutils.plots import plot_feature_sets
+from topicutils.tables import score_summary, side_by_side, with_reference
+
+# %% tags=["parameters"]
+QUICK: bool = False  # quick grids, one seed and a top-5 instead of a top-20 set, for CI
+SEED: int = 0  # first seed of the paper's split
+N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
+N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
+VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
+UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+TOP_K: int = 20  # size of the selected feature set (the paper's: 20)
+
+# %%
+top_k = min(TOP_K, 5) if QUICK else TOP_K
+feature_sets = ("acoustic", "kinect", f"top{top_k}", "all")
+results.reset("07_feature_sets")
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+
+# %% [markdown]
+# ## Running every model on every set
+
+# %%
+scores = runner.run(grid(["all"], CLASSIC_MODELS + SEQUENCE_MODELS, runner.split_indices(), tasks=("step1", "step2"),
+                         features=feature_sets))
+scores = scores[scores["task"].isin(["step1", "step2"])]
+summary = with_reference(score_summary(scores.replace({"features": {f"top{top_k}": "top20"}})))
+
+# %% [markdown]
+# ## Table 6: *not appropriate* vs *appropriate/needed*
+# (In the quick variant the selected set has five features, not twenty; its reference
+# column is still the paper's top-20.)
+
+# %%
+side_by_side(score_summary(scores[scores["task"] == "step1"]), index="model", columns=["features", "set"])
+
+# %% [markdown]
+# ## Table 7: *appropriate* vs *needed*
+
+# %%
+side_by_side(score_summary(scores[scores["task"] == "step2"]), index="model", columns=["features", "set"])
+
+# %% [markdown]
+# Both tables as bars (± one std over seeds and fold models), the paper's scores as black
+# ticks:
+
+# %%
+plot_feature_sets(summary);
+
+# %%
+results.record("07_feature_sets", summary=summary, top_k=top_k);
+
+# %% [markdown]
+# ## Recap
+# - Four feature sets × six models × both steps, on the same splits; the selected set is
+#   chosen on each split's training rows only.
+# - Tables 6 and 7 and the figure set each score beside the paper's.

@@ -1,0 +1,137 @@
+"""The experiment runner end to end: on planted data, on shuffled labels, determinism,
+caching, and what the fitted pieces were allowed to see."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import synthetic_utterances
+from topicutils import experiments
+from topicutils.experiments import Cell, ExperimentRunner, grid, paper_runner
+from topicutils.splits import PaperSplit
+from topicutils.tables import class_summary, score_summary, side_by_side
+
+
+def _runner(table, **settings):
+    settings = dict(quick=True, n_select=1, cv=3, n_jobs=1) | settings
+    return ExperimentRunner(table, PaperSplit(n_repeats=2, min_holdout_per_class=3), **settings)
+
+
+def test_a_planted_signal_is_found_and_results_are_tidy():
+    runner = _runner(synthetic_utterances(signal=3.0))
+    results = runner.run(grid(["all"], ["DT", "SVM"], runner.split_indices()), progress=False)
+    assert set(results["set"]) == {"test", "holdout"} and set(results["member"]) == set(range(3))
+    assert results["f1_macro"].between(0, 1).all()
+    assert results.groupby("model")["f1_macro"].mean().min() > 0.7  # chance: 1/3
+    assert runner.ranking("all", 0, "three_class") == ["acoustic_energy_max_before"]
+
+
+def test_shuffled_labels_score_at_chance_on_the_real_data(real_data):
+    from topicutils.dataset import PAPER_VARIANT, load_utterances
+    table = load_utterances(real_data, **PAPER_VARIANT)
+    shuffled = table.assign(label=table["label"].sample(frac=1, random_state=0).to_numpy())
+    cells = grid(["3-person"], ["RF"], range(2))
+    real = ExperimentRunner(table, PaperSplit(n_repeats=2), quick=True, n_select=1, n_jobs=2).run(cells, progress=False)
+    chance = ExperimentRunner(shuffled, PaperSplit(n_repeats=2), quick=True, n_select=1, n_jobs=2).run(cells, progress=False)
+    test = lambda r: r.loc[r["set"] == "test", "f1_macro"].mean()
+    assert abs(test(chance) - 1 / 3) < 0.08
+    assert test(real) > test(chance) + 0.08
+
+
+def test_runs_are_deterministic_for_a_seed():
+    cells = [Cell("all", 0, "MLP"), Cell("all", 1, "RF", ("step1", "step2"))]
+    first = _runner(synthetic_utterances(), use_cache=False).run(cells, progress=False)
+    again = _runner(synthetic_utterances(), use_cache=False).run(cells, progress=False)
+    pd.testing.assert_frame_equal(first.drop(columns="fit_seconds"), again.drop(columns="fit_seconds"))
+
+
+def test_cells_are_cached_and_reused(monkeypatch):
+    runner = _runner(synthetic_utterances())
+    first = runner.run_cell(Cell("all", 0, "DT"))
+    monkeypatch.setattr(ExperimentRunner, "_compute_cell", lambda self, cell: pytest.fail("computed again"))
+    pd.testing.assert_frame_equal(_runner(synthetic_utterances()).run_cell(Cell("all", 0, "DT")), first)
+
+
+def test_a_change_of_data_or_settings_is_not_served_from_the_cache():
+    table = synthetic_utterances()
+    first = _runner(table).run_cell(Cell("all", 0, "DT"))
+    other = _runner(table.assign(acoustic_energy_max_before=table["acoustic_energy_max_before"] * -1))
+    assert not other.run_cell(Cell("all", 0, "DT"))["f1_macro"].equals(first["f1_macro"])
+    assert _runner(table)._key != _runner(table, unseen="own")._key
+    relabelled = table.assign(label=table["label"].sample(frac=1, random_state=0).to_numpy())
+    assert _runner(table)._key != _runner(relabelled)._key  # labels are part of the data
+
+
+def test_selection_and_scalers_see_training_rows_only(monkeypatch):
+    runner = _runner(synthetic_utterances())
+    seen = {}
+    original = experiments.forward_selection
+
+    def spy(X, y, *args, **kwargs):
+        seen["rows"] = set(X.index)
+        return original(X, y, *args, **kwargs)
+
+    monkeypatch.setattr(experiments, "forward_selection", spy)
+    view, X, _ = runner.task_data("all", 0, "three_class", runner.columns("all"))
+    runner.ranking("all", 0, "three_class")
+    evaluated = set(np.concatenate(list(view.evaluate.values())))
+    assert seen["rows"] == set(view.train) and not seen["rows"] & evaluated
+    members, _, _ = runner.members(experiments.model("DT"), Cell("all", 0, "DT"), "three_class")
+    for member in members:
+        participants = set(member.named_steps["zscore"].participant_mean_.index)
+        assert participants <= set(X.iloc[view.train]["participant"])
+        fitted_on = member.named_steps["zscore"].n_features_in_
+        assert fitted_on == len(runner.columns("all"))
+
+
+def test_two_steps_are_chained_and_scored_on_three_classes():
+    runner = _runner(synthetic_utterances(signal=3.0))
+    results = runner.run_cell(Cell("all", 0, "RF", ("step1", "step2")))
+    chained = results[results["task"] == experiments.TWO_STEP]
+    assert len(chained) == 2 * 3 and chained["f1[needed]"].notna().all()
+    assert chained["f1_macro"].mean() > 0.7
+
+
+def test_baselines_go_through_the_runner():
+    runner = _runner(synthetic_utterances(signal=3.0), n_select=3)
+    results = runner.run(grid(["all"], ["heuristic"], [0]) + grid(["all"], ["SPB"], [0], tasks=("step1",)), progress=False)
+    heuristic = results[results["model"] == "heuristic"]
+    assert set(heuristic["member"]) == {0, 1, 2}  # one per top-ranked feature
+    assert heuristic.groupby("member")["f1_macro"].mean().max() > 0.8
+    spb = results[results["model"] == "SPB"]
+    assert set(spb["task"]) == {"step1"} and spb["f1_macro"].between(0, 1).all()
+
+
+def test_tables_put_ours_beside_the_paper():
+    runner = _runner(synthetic_utterances())
+    results = runner.run(grid(["all"], ["DT"], runner.split_indices()), progress=False)
+    table = side_by_side(score_summary(results), index="model", columns=["set"])
+    assert ("test", "ours") in table.columns and ("test", "paper (reference)") in table.columns
+    assert table.loc["DT", ("test", "paper (reference)")] == "0.50\u00a0±\u00a00.02"
+    per_class = class_summary(results)
+    assert set(per_class["class"]) == {"not appropriate", "appropriate", "needed"}
+
+
+def test_paper_runner_knows_its_variants(real_data):
+    assert len(paper_runner("public", quick=True).utterances) == 2613
+    with pytest.raises(ValueError, match="unknown variant"):
+        paper_runner("private")
+
+
+def test_sequence_models_run_through_the_same_runner():
+    from topicutils.features import SEQUENCE_SIGNALS
+    from topicutils.recurrent import wide_sequences
+
+    table = synthetic_utterances(signal=3.0)
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(len(table), 17, len(SEQUENCE_SIGNALS)))
+    codes = table["label"].cat.codes.to_numpy()
+    for signal in ("acoustic_energy_max", "acoustic_energy_mean", "kinect_head_to_robot_speaker"):
+        values[:, 9:, SEQUENCE_SIGNALS.index(signal)] += 3.0 * codes[:, None]  # after the end only
+    runner = _runner(table, sequences=wide_sequences(values, SEQUENCE_SIGNALS))
+    results = runner.run_cell(Cell("all", 0, "GRU"))
+    assert set(results["set"]) == {"test", "holdout"} and len(results) == 2 * 3
+    assert results["f1_macro"].mean() > 0.6
+    assert runner.columns("acoustic", "sequence")[0] == "acoustic_jitterLocal_sma3nz@00"

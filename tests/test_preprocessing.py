@@ -1,0 +1,77 @@
+import numpy as np
+import pandas as pd
+import pytest
+from sklearn.base import clone
+
+from conftest import synthetic_utterances
+from topicutils.preprocessing import ParticipantScaler, make_preprocessor, preprocessing_stages
+
+
+def _frame():
+    rng = np.random.default_rng(1)
+    n = 200
+    who = np.repeat(["a", "b", "c", "d"], n // 4)
+    offset = pd.Series(who).map({"a": 0, "b": 10, "c": -5, "d": 3}).to_numpy()
+    return pd.DataFrame({"x": rng.normal(size=n) * 2 + offset, "noise": rng.normal(scale=1e-8, size=n),
+                         "participant": who})
+
+
+def test_each_training_participant_is_standardised():
+    frame = _frame()
+    scaled = ParticipantScaler().fit_transform(frame)
+    stats = scaled.groupby(frame["participant"])["x"].agg(["mean", lambda s: s.std(ddof=0)])
+    np.testing.assert_allclose(stats.iloc[:, 0], 0, atol=1e-12)
+    np.testing.assert_allclose(stats.iloc[:, 1], 1, atol=1e-12)
+
+
+def test_statistics_come_from_training_rows_only():
+    frame = _frame()
+    train, test = frame.iloc[::2], frame.iloc[1::2]
+    scaler = ParticipantScaler().fit(train)
+    expected = train.groupby("participant")["x"].mean()
+    pd.testing.assert_series_equal(scaler.participant_mean_["x"], expected, check_names=False)
+    moved = test.assign(x=test["x"] + 1000)  # changing evaluated rows changes nothing fitted
+    out = scaler.transform(moved)
+    np.testing.assert_allclose(out["x"], (moved["x"] - expected.reindex(moved["participant"]).to_numpy())
+                               / train.groupby("participant")["x"].std(ddof=0).reindex(moved["participant"]).to_numpy())
+
+
+def test_unseen_participants_global_or_own():
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    global_ = ParticipantScaler(unseen="global").fit(train).transform(new)
+    np.testing.assert_allclose(global_["x"], (new["x"] - train["x"].mean()) / train["x"].std(ddof=0))
+    own = ParticipantScaler(unseen="own").fit(train).transform(new)
+    assert own["x"].mean() == pytest.approx(0, abs=1e-12) and own["x"].std(ddof=0) == pytest.approx(1)
+
+
+def test_near_constant_columns_are_zeroed_unless_asked():
+    frame = _frame()
+    assert (ParticipantScaler().fit_transform(frame)["noise"] == 0).all()
+    kept = ParticipantScaler(min_std=None).fit_transform(frame)["noise"]
+    assert kept.std(ddof=0) == pytest.approx(1, rel=1e-6)  # the blow-up the default avoids
+
+
+def test_bad_input_is_explained():
+    with pytest.raises(ValueError, match="'participant' column"):
+        ParticipantScaler().fit(pd.DataFrame({"x": [1.0]}))
+    with pytest.raises(ValueError, match="unseen must be"):
+        ParticipantScaler(unseen="maybe").fit(_frame())
+
+
+def test_full_preprocessing_scales_training_rows_to_unit_interval_and_fills_gaps():
+    table = synthetic_utterances()
+    columns = [c for c in table.columns if c.startswith(("acoustic", "kinect"))]
+    table.loc[3, columns[0]] = np.nan
+    prepared = make_preprocessor(columns).fit_transform(table[columns + ["participant"]])
+    assert prepared.shape == (len(table), len(columns)) and not prepared.isna().any().any()
+    assert prepared.min().min() == pytest.approx(-1) and prepared.max().max() == pytest.approx(1)
+    assert list(preprocessing_stages(table[columns + ["participant"]], columns)) == [
+        "raw", "z-score per participant", "min–max to [−1, 1]"]
+
+
+def test_scaler_follows_scikit_learn_conventions():
+    scaler = ParticipantScaler(columns=["x"], unseen="own", min_std=None)
+    assert clone(scaler).get_params() == scaler.get_params()
+    fitted = scaler.fit(_frame())
+    assert list(fitted.get_feature_names_out()) == ["x"]

@@ -1,0 +1,101 @@
+"""The sequence models: shapes, dropout masks, determinism, a planted temporal signal."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from sklearn.base import clone
+
+from topicutils.recurrent import (RecurrentClassifier, SequenceScaler, VariationalRecurrent, sequence_column,
+                                  to_tensor, wide_sequences)
+
+
+def _planted(n=400, steps=17, signals=3, seed=0):
+    """Class 'late' has a bump in signal 0 after step 12 only; 'early' before step 4."""
+    rng = np.random.default_rng(seed)
+    y = rng.choice(["early", "late"], n)
+    values = rng.normal(scale=0.5, size=(n, steps, signals))
+    values[y == "late", 12:, 0] += 1.5
+    values[y == "early", :4, 0] += 1.5
+    return values, y
+
+
+def test_wide_table_round_trips_to_a_tensor():
+    values, _ = _planted(n=5)
+    wide = wide_sequences(values, ["a", "b", "c"])
+    assert list(wide.columns[:4]) == ["a@00", "b@00", "c@00", "a@01"]
+    by_step_backwards = sorted(wide.columns, key=lambda c: -int(c.split("@")[1]))
+    shuffled = wide[by_step_backwards].assign(participant="p")  # step order and extra columns do not matter
+    np.testing.assert_allclose(to_tensor(shuffled, 17).numpy(), values.astype(np.float32))
+    with pytest.raises(ValueError, match="17 steps"):
+        to_tensor(values[:, :10], 17)
+
+
+def test_output_shape_and_both_cells():
+    x = torch.randn(7, 17, 4)
+    for cell in ("lstm", "gru"):
+        assert VariationalRecurrent(4, 8, 3, cell).eval()(x).shape == (7, 3)
+    with pytest.raises(ValueError, match="cell must be"):
+        VariationalRecurrent(4, 8, 3, "rnn")
+
+
+def test_dropout_masks_are_per_sequence_active_in_training_and_off_in_eval():
+    module = VariationalRecurrent(4, 8, 2, "gru", dropout=0.5, recurrent_dropout=0.5)
+    x = torch.ones(64, 17, 4)
+    module.eval()
+    assert torch.equal(module(x), module(x))  # no randomness in evaluation
+    module.train()
+    torch.manual_seed(0)
+    first = module(x)
+    assert not torch.allclose(first, module(x))  # new masks at every call in training
+    mask = module._mask(x[:, 0], 0.5)
+    assert set(mask.unique().tolist()) <= {0.0, 2.0} and mask.shape == (64, 4)  # inverted dropout, one per sequence
+    module.eval()
+    assert torch.equal(module._mask(x[:, 0], 0.5), torch.ones(64, 4))
+
+
+def test_recurrent_dropout_reaches_the_state_not_only_the_inputs():
+    module = VariationalRecurrent(4, 8, 2, "lstm", dropout=0.0, recurrent_dropout=0.9).train()
+    x = torch.randn(32, 17, 4)
+    torch.manual_seed(1)
+    a = module(x)
+    torch.manual_seed(2)
+    assert not torch.allclose(a, module(x))  # only the recurrent masks differ
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_a_planted_temporal_signal_is_learnt(cell):
+    values, y = _planted()
+    model = RecurrentClassifier(cell=cell, hidden_size=8, batch_size=16, max_epochs=40, patience=8,
+                                learning_rate=5e-3, random_state=0).fit(values[:300], y[:300])
+    assert (model.predict(values[300:]) == y[300:]).mean() > 0.9
+    proba = model.predict_proba(values[300:])
+    np.testing.assert_allclose(proba.sum(axis=1), 1, rtol=1e-5)
+    assert list(model.classes_) == ["early", "late"] and model.n_epochs_ == len(model.history_)
+
+
+def test_same_seed_same_model():
+    values, y = _planted(n=120)
+    fit = lambda: RecurrentClassifier(hidden_size=4, batch_size=16, max_epochs=3, random_state=5).fit(values, y)
+    np.testing.assert_array_equal(fit().predict_proba(values), fit().predict_proba(values))
+
+
+def test_follows_scikit_learn_conventions():
+    model = RecurrentClassifier(cell="lstm", hidden_size=32, batch_size=8, random_state=1)
+    assert clone(model).get_params() == model.get_params()
+    assert model.get_params()["recurrent_dropout"] == 0.1
+
+
+def test_sequence_scaler_pools_steps_per_participant_and_passes_extras_through():
+    values, _ = _planted(n=60)
+    values[:30] += 10  # participant a is offset
+    wide = wide_sequences(values, ["a", "b", "c"]).assign(participant=["a"] * 30 + ["b"] * 30, extra=1.5)
+    out = SequenceScaler().fit(wide.iloc[::2]).transform(wide)
+    assert list(out.columns[-1:]) == ["extra"] and (out["extra"] == 1.5).all()
+    tensor = to_tensor(out, 17).numpy()
+    first, second = tensor[:30, :, 1].mean(), tensor[30:, :, 1].mean()
+    assert abs(first - second) < 0.2  # the offset is gone
+    assert tensor.min() >= -1.5 and tensor.max() <= 1.5
+    assert sequence_column("a", 3) == "a@03"
