@@ -8,6 +8,15 @@ Modules, one concept each:
 - :mod:`topicutils.dataset` – loading and checking the aggregated features;
 - :mod:`topicutils.sequences` – loading the 4 Hz sequential features, aligned to them;
 - :mod:`topicutils.features` – the names and groups of the feature columns;
+- :mod:`topicutils.tasks` – the three-class task, the two binary steps, the groups of sessions;
+- :mod:`topicutils.preprocessing` – per-participant z-score and min–max scaling;
+- :mod:`topicutils.sampling` – the paper's selective oversampling;
+- :mod:`topicutils.splits` – the paper's split and any grouped CV over sessions;
+- :mod:`topicutils.selection` – forward greedy feature selection;
+- :mod:`topicutils.models`, :mod:`topicutils.baselines`, :mod:`topicutils.recurrent` – the models;
+- :mod:`topicutils.experiments` – the experiment runner and its cached, tidy results;
+- :mod:`topicutils.tables`, :mod:`topicutils.reference` – our scores beside the paper's;
+- :mod:`topicutils.importance` – selection curves and SHAP values;
 - :mod:`topicutils.describe` – the summary tables of the data chapter;
 - :mod:`topicutils.plots` – the figures of the book;
 - :mod:`topicutils.results` – the numbers each notebook records;
