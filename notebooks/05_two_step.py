@@ -45,7 +45,8 @@ binary = steps[steps["task"].isin(["step1", "step2"])]
 
 # %% [markdown]
 # ## Table 2: each step on its own
-# The paper reports the test set only; we add the holdout session.
+# The paper's Table 2 gives the test set; the holdout scores of the same models are in
+# its Tables 6 and 7 (all features), and both appear in the reference columns.
 
 # %%
 side_by_side(score_summary(binary), index="model", columns=["task", "set"])

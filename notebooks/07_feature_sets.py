@@ -3,7 +3,7 @@
 #
 # Which kind of signal tells the robot when to move on? The paper answers with the
 # two-step binary classification on all sessions and four feature sets (Hadjiantonis et
-# al., 2024, Sec. V-F, Tables 6 and 7): the acoustic features only, the Kinect features
+# al., 2024, Sec. VI-D, Tables 6 and 7): the acoustic features only, the Kinect features
 # only (body, hands, head), the first twenty of the forward greedy selection, and all of
 # them. Here every model is run on each set, with the same splits and protocol as before.
 #
