@@ -37,7 +37,7 @@ splits = runner.split_indices()
 # Each fit holds out a stratified tenth of its training rows and stops when their loss
 # has not improved for a while, keeping the best epoch's weights (the paper stops early
 # on its validation fold; scikit-learn's MLP does the same as here). The curves of one GRU
-# and one LSTM fit on the first split, with the first grid point:
+# and one LSTM fit on the first split: the first fold model of the grid search's best setting.
 
 # %%
 fits = {name: runner.members(model(name), Cell("all", 0, name), "three_class")[0][0][-1] for name in SEQUENCE_MODELS}
