@@ -135,3 +135,16 @@ def test_sequence_models_run_through_the_same_runner():
     assert set(results["set"]) == {"test", "holdout"} and len(results) == 2 * 3
     assert results["f1_macro"].mean() > 0.6
     assert runner.columns("acoustic", "sequence")[0] == "acoustic_jitterLocal_sma3nz@00"
+
+
+def test_any_grouped_splitter_plugs_in():
+    from sklearn.model_selection import LeaveOneGroupOut
+
+    from topicutils.splits import SessionSplit
+
+    table = synthetic_utterances(n_sessions=4, signal=3.0)
+    runner = ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), quick=True, n_select=1, cv=3, n_jobs=1)
+    assert len(runner.split_indices()) == 4
+    results = runner.run(grid(["all"], ["DT"], runner.split_indices()), progress=False)
+    assert set(results["set"]) == {"holdout"} and results["holdout_session"].nunique() == 4
+    assert (results.groupby("split")["n"].first() == table.groupby("session").size().to_numpy()).all()  # unbalanced
