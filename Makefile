@@ -3,7 +3,8 @@
 #   make test   set up, fetch the data, run the tests
 # Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2,
 #          FRESH=1 (forget cached experiment results first; they are keyed by data,
-#          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy).
+#          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy),
+#          PARAMS="-p N_SEEDS 2" (more parameters for every notebook).
 
 PYTHON ?= python3
 VENV ?= .venv
@@ -15,7 +16,8 @@ PYTEST_ARGS ?=
 BIN := $(abspath $(VENV))/bin
 export PATH := $(BIN):$(PATH)
 STAMP := $(VENV)/.installed
-EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS))
+PARAMS ?=
+EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) $(PARAMS)
 
 .PHONY: book notebooks html data test benchmark lab clean
 

@@ -154,3 +154,14 @@ def test_every_notebook_is_a_chapter_of_the_book():
     toc = (PROJECT_ROOT / "_toc.yml").read_text()
     for source in SOURCES:
         assert f"book/notebooks/{source.stem}" in toc, f"{source.stem} is missing from _toc.yml"
+
+
+def test_command_line_passes_extra_parameters(monkeypatch, tmp_path):
+    from topicutils import execute
+
+    calls = []
+    monkeypatch.setattr(execute, "execute_notebook", lambda source, output, parameters, progress: calls.append(parameters))
+    assert execute.main(["01_data", "--quick", "-p", "N_SEEDS", "2", "-p", "VARIANT", "public",
+                         "--output-dir", str(tmp_path)]) == 0
+    assert calls == [{"QUICK": True, "N_SEEDS": 2, "VARIANT": "public"}]
+    assert execute.main(["99_nothing"]) == 1

@@ -9,6 +9,7 @@ Every run is a fresh one: nothing is reused from an earlier execution, so a chan
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import sys
 import tempfile
@@ -62,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("names", nargs="*", help="notebook stems to run, e.g. 01_data (default: all)")
     parser.add_argument("--quick", action="store_true", help="run with QUICK=True (small grids, one seed)")
     parser.add_argument("--n-jobs", type=int, default=None, help="N_JOBS passed to every notebook")
+    parser.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
+                        help="another parameter for every notebook, e.g. -p N_SEEDS 2 (a Python literal or a string)")
     parser.add_argument("--output-dir", type=Path, default=EXECUTED_DIR)
     args = parser.parse_args(argv)
     sources = [s for s in notebook_sources() if not args.names or s.stem in args.names]
@@ -71,6 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     parameters: dict[str, Any] = {"QUICK": args.quick}
     if args.n_jobs is not None:
         parameters["N_JOBS"] = args.n_jobs
+    for name, value in args.parameter:
+        try:
+            parameters[name] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            parameters[name] = value
     for source in sources:
         print(f"executing {source.name} with {parameters}", flush=True)
         execute_notebook(source, args.output_dir / f"{source.stem}.ipynb", parameters, progress=True)

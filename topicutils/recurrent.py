@@ -46,7 +46,7 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
         values = np.asarray(X, dtype=np.float32)
     if values.ndim != 3 or values.shape[1] != n_steps:
         raise ValueError(f"expected sequences of {n_steps} steps, got an array of shape {values.shape}")
-    return torch.from_numpy(np.ascontiguousarray(values))
+    return torch.from_numpy(np.require(values, dtype=np.float32, requirements=["C", "W"]))  # pandas may hand out read-only views
 
 
 class VariationalRecurrent(nn.Module):
