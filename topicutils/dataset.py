@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from topicutils.features import (AGGREGATED_COLUMNS, FEATURE_COLUMNS, LABEL_DTYPE, LABELS,
-                                 UNLABELLED, UTTERANCE_INFO)
+                                 UNLABELLED)
 from topicutils.paths import data_dir as resolve_data_dir
 
 log = logging.getLogger(__name__)
