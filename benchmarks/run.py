@@ -1,7 +1,8 @@
-"""Time the experiments behind the book's Tables 1–5, quick and full, from an empty cache.
+"""Time the experiments behind the book's tables, quick and full, from an empty cache.
 
-    python benchmarks/run.py            # full run: 5 seeds, full grids
+    python benchmarks/run.py            # full run: 5 seeds, full grids, every table
     python benchmarks/run.py --quick    # the quick variant CI builds
+    python benchmarks/run.py --only LSTM   # the stages whose name contains LSTM
     python benchmarks/run.py --inference
     python benchmarks/run.py --cell GRU:step1   # one full-grid cell (all sessions, first split)
 
@@ -26,20 +27,26 @@ RESULTS = Path(__file__).parent / "results"
 
 
 def _stages(runner):
-    from topicutils.experiments import CLASSIC_MODELS, GROUPS, grid
+    """The book's experiments in stages: selections, then lists of cells (run together)."""
+    from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, grid
 
     splits = runner.split_indices()
+    binary = ("step1", "step2")
     return {
         "selection (all groups and tasks)": [("selection", g, s, t) for g in GROUPS for s in splits for t in ("three_class",)]
-        + [("selection", "all", s, t) for s in splits for t in ("step1", "step2")],
+        + [("selection", "all", s, t) for s in splits for t in binary],
         "Table 1 (three classes, 4 models + heuristic, 3 groups)": grid(GROUPS, CLASSIC_MODELS + ("heuristic",), splits),
-        "Tables 2-3 (two steps, 4 models + SPB, all sessions)": grid(["all"], CLASSIC_MODELS, splits, tasks=("step1", "step2"))
+        "Tables 2-3 (two steps, 4 models + SPB, all sessions)": grid(["all"], CLASSIC_MODELS, splits, tasks=binary)
         + grid(["all"], ["SPB"], splits, tasks=("step1",)),
+        "Tables 1-2, LSTM and GRU": grid(GROUPS, SEQUENCE_MODELS, splits) + grid(["all"], SEQUENCE_MODELS, splits, tasks=binary),
+        "Tables 6-7, the other feature sets (6 models)": grid(["all"], CLASSIC_MODELS + SEQUENCE_MODELS, splits, tasks=binary,
+                                                              features=("acoustic", "kinect", "top5" if runner.quick else "top20")),
     }
 
 
-def run(quick: bool, n_jobs: int) -> dict:
-    """Run every stage from an empty cache and return the timings."""
+def run(quick: bool, n_jobs: int, only: str | None = None) -> dict:
+    """Run every stage (or those whose name contains ``only``) from an empty cache and
+    return the timings."""
     from topicutils.experiments import paper_runner
 
     with tempfile.TemporaryDirectory() as cache:
@@ -47,17 +54,20 @@ def run(quick: bool, n_jobs: int) -> dict:
         runner = paper_runner("paper", quick=quick, n_jobs=n_jobs)
         timings, cells = {}, []
         for stage, items in _stages(runner).items():
+            if only and only not in stage:
+                continue
             start = time.perf_counter()
-            for item in items:
-                t0 = time.perf_counter()
-                if isinstance(item, tuple):
-                    runner.selection_table(*item[1:])
-                else:
-                    runner.run_cell(item)
-                    cells.append(dict(cell=repr(item), seconds=round(time.perf_counter() - t0, 2)))
+            selections = [item for item in items if isinstance(item, tuple)]
+            for item in selections:
+                runner.selection_table(*item[1:])
+            if len(selections) < len(items):
+                results = runner.run([item for item in items if not isinstance(item, tuple)], progress=False)
+                keys = ["group", "model", "features", "split"]
+                per_cell = results.groupby(keys + ["task"])["fit_seconds"].first().groupby(level=keys).sum()
+                cells += [dict(cell=" ".join(map(str, key)), fit_seconds=round(float(v), 2)) for key, v in per_cell.items()]
             timings[stage] = round(time.perf_counter() - start, 1)
             print(f"{stage}: {timings[stage]} s", flush=True)
-    return dict(quick=quick, n_jobs=n_jobs, cores=os.cpu_count(), machine=platform.machine(),
+    return dict(quick=quick, n_jobs=n_jobs, cores=os.cpu_count(), machine=platform.machine(), only=only,
                 total_seconds=round(sum(timings.values()), 1), stages=timings, cells=cells)
 
 
@@ -104,6 +114,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--inference", action="store_true")
     parser.add_argument("--cell", metavar="MODEL:TASK", help="time one full-grid cell, e.g. GRU:step1")
+    parser.add_argument("--only", metavar="TEXT", help="run only the stages whose name contains TEXT, e.g. LSTM")
     parser.add_argument("--n-jobs", type=int, default=2)
     args = parser.parse_args()
     RESULTS.mkdir(exist_ok=True)
@@ -112,7 +123,8 @@ def main() -> None:
     elif args.cell:
         report, name = one_cell(args.cell, args.n_jobs), f"cell-{args.cell.replace(':', '-')}"
     else:
-        report, name = run(args.quick, args.n_jobs), "quick" if args.quick else "full"
+        report = run(args.quick, args.n_jobs, args.only)
+        name = ("quick" if args.quick else "full") + (f"-{args.only}" if args.only else "")
     report["date"] = time.strftime("%Y-%m-%d")
     (RESULTS / f"{name}.json").write_text(json.dumps(report, indent=2))
     print(f"written {RESULTS / f'{name}.json'}")

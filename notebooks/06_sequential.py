@@ -23,7 +23,7 @@ from topicutils.tables import best_params, score_summary, side_by_side, with_ref
 QUICK: bool = False  # one grid point, few epochs and one seed, for CI
 SEED: int = 0  # first seed of the paper's split
 N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
-N_JOBS: int = 2  # parallel fits of the grid searches (each fit uses one torch thread)
+N_JOBS: int = 2  # parallel processes of the fits (each uses one torch thread)
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
 UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
 
@@ -33,20 +33,12 @@ runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, 
 splits = runner.split_indices()
 
 # %% [markdown]
-# ## One fit, epoch by epoch
-# Each fit holds out a stratified tenth of its training rows and stops when their loss
-# has not improved for a while, keeping the best epoch's weights (the paper stops early
-# on its validation fold; scikit-learn's MLP does the same as here). The curves of one GRU
-# and one LSTM fit on the first split: the first fold model of the grid search's best setting.
-
-# %%
-fits = {name: runner.members(model(name), Cell("all", 0, name), "three_class")[0][0][-1] for name in SEQUENCE_MODELS}
-plot_learning_curves({name: fit.history_ for name, fit in fits.items()});
-
-# %% [markdown]
 # ## Table 1: three classes, all six models
 # The classic models' cells come from the cache of the models chapter (or are computed
-# here if it has not run).
+# here if it has not run). The 45 fits of each sequence model's grid search (9 settings ×
+# 5 folds), for every seed at once, are trained together as stacked networks
+# (`topicutils.search`), which gives the same models as fitting them one by one, in a
+# fraction of the time.
 
 # %%
 three_class = runner.run(grid(GROUPS, CLASSIC_MODELS + SEQUENCE_MODELS, splits))
@@ -55,6 +47,17 @@ side_by_side(score_summary(three_class), index="model", columns=["group", "set"]
 
 # %%
 plot_scores_vs_paper(table1);
+
+# %% [markdown]
+# ## One fit, epoch by epoch
+# As in the paper, each fold model of the grid search stops early on its validation fold:
+# when the loss there has not fallen for ten epochs, training ends and the best epoch's
+# weights are kept. The curves of the first fold model of the best setting, on the first
+# split (the fits of Table 1 above, all sessions):
+
+# %%
+fits = {name: runner.members(model(name), Cell("all", 0, name), "three_class")[0][0][-1] for name in SEQUENCE_MODELS}
+plot_learning_curves({name: fit.history_ for name, fit in fits.items()});
 
 # %% [markdown]
 # ## Table 2: both binary steps, all six models

@@ -76,3 +76,18 @@ def synthetic_utterances(n_sessions: int = 6, per_session: int = 60, signal: flo
         "end": np.arange(n, dtype=float),
     })
     return pd.concat([table, features], axis=1)
+
+
+def synthetic_sequences(table, signal: float = 3.0):
+    """Wide 4 Hz sequences for ``synthetic_utterances``' rows, with the class planted after
+    the utterance's end (steps 9-16) in two acoustic signals and the head direction."""
+    import numpy as np
+
+    from topicutils.features import SEQUENCE_SIGNALS
+    from topicutils.recurrent import wide_sequences
+
+    values = np.random.default_rng(0).normal(size=(len(table), 17, len(SEQUENCE_SIGNALS)))
+    codes = table["label"].cat.codes.to_numpy()
+    for name in ("acoustic_energy_max", "acoustic_energy_mean", "kinect_head_to_robot_speaker"):
+        values[:, 9:, SEQUENCE_SIGNALS.index(name)] += signal * codes[:, None]
+    return wide_sequences(values, SEQUENCE_SIGNALS)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import synthetic_utterances
+from conftest import synthetic_sequences, synthetic_utterances
 from topicutils import experiments
 from topicutils.experiments import Cell, ExperimentRunner, grid, paper_runner
 from topicutils.splits import PaperSplit
@@ -121,16 +121,8 @@ def test_paper_runner_knows_its_variants(real_data):
 
 
 def test_sequence_models_run_through_the_same_runner():
-    from topicutils.features import SEQUENCE_SIGNALS
-    from topicutils.recurrent import wide_sequences
-
     table = synthetic_utterances(signal=3.0)
-    rng = np.random.default_rng(0)
-    values = rng.normal(size=(len(table), 17, len(SEQUENCE_SIGNALS)))
-    codes = table["label"].cat.codes.to_numpy()
-    for signal in ("acoustic_energy_max", "acoustic_energy_mean", "kinect_head_to_robot_speaker"):
-        values[:, 9:, SEQUENCE_SIGNALS.index(signal)] += 3.0 * codes[:, None]  # after the end only
-    runner = _runner(table, sequences=wide_sequences(values, SEQUENCE_SIGNALS))
+    runner = _runner(table, sequences=synthetic_sequences(table))
     results = runner.run_cell(Cell("all", 0, "GRU"))
     assert set(results["set"]) == {"test", "holdout"} and len(results) == 2 * 3
     assert results["f1_macro"].mean() > 0.6
@@ -148,3 +140,13 @@ def test_any_grouped_splitter_plugs_in():
     results = runner.run(grid(["all"], ["DT"], runner.split_indices()), progress=False)
     assert set(results["set"]) == {"holdout"} and results["holdout_session"].nunique() == 4
     assert (results.groupby("split")["n"].first() == table.groupby("session").size().to_numpy()).all()  # unbalanced
+
+
+def test_the_cache_key_covers_every_module_the_runner_computes_with():
+    import subprocess
+    import sys
+
+    loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments; "
+                             "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
+                            capture_output=True, text=True, check=True).stdout.split()
+    assert set(loaded) - {"paths"} == set(experiments.COMPUTING_MODULES)  # paths says where, not what

@@ -7,7 +7,8 @@ import pytest
 import torch
 from sklearn.base import clone
 
-from topicutils.recurrent import (RecurrentClassifier, SequenceScaler, VariationalRecurrent, sequence_column,
+from topicutils.recurrent import (RecurrentClassifier, RecurrentStack, SequenceScaler, VariationalRecurrent, _MaskedAdam,
+                                  fit_together, sequence_column,
                                   to_tensor, wide_sequences)
 
 
@@ -98,3 +99,74 @@ def test_sequence_scaler_pools_steps_per_participant_and_passes_extras_through()
     assert abs(first - second) < 0.2  # the offset is gone
     assert tensor.min() >= -1.5 and tensor.max() <= 1.5
     assert sequence_column("a", 3) == "a@03"
+
+
+def _three_datasets():
+    """Three different training/validation sets of planted sequences."""
+    out = []
+    for seed in range(3):
+        values, y = _planted(n=90 + 10 * seed, seed=seed)
+        out.append((values[:-30], y[:-30], values[-30:], y[-30:]))
+    return out
+
+
+def test_a_member_learns_in_a_stack_as_it_would_alone():
+    data = _three_datasets()
+    settings = [dict(hidden_size=8, batch_size=16), dict(hidden_size=32, batch_size=8), dict(hidden_size=16, batch_size=32)]
+    make = lambda s, seed: RecurrentClassifier(max_epochs=4, patience=99, random_state=seed, **s)
+    together = fit_together([make(s, seed) for seed, s in enumerate(settings)], data)
+    for seed, (s, d, member) in enumerate(zip(settings, data, together)):
+        alone = fit_together([make(s, seed)], [d])[0]
+        np.testing.assert_allclose(member.predict_proba(d[2]), alone.predict_proba(d[2]), atol=1e-4)
+        assert member.module_.stack.hidden_sizes == [s["hidden_size"]]  # unpadded copy of the member
+        assert [h["val_loss"] for h in member.history_] == pytest.approx([h["val_loss"] for h in alone.history_], abs=1e-4)
+
+
+def test_members_stop_early_each_on_its_own_validation_rows():
+    values, y = _planted(n=150)
+    noise = np.random.default_rng(3).permutation(y[-50:])  # validation labels without signal: stops early
+    patient, hasty = RecurrentClassifier(max_epochs=15, patience=15, random_state=0), \
+        RecurrentClassifier(max_epochs=15, patience=2, random_state=0)
+    fit_together([patient, hasty], [(values[:100], y[:100], values[100:], y[100:]),
+                                    (values[:100], y[:100], values[100:], noise)])
+    assert patient.n_epochs_ == 15 and hasty.n_epochs_ < 15
+    best = int(np.argmin([h["val_loss"] for h in hasty.history_]))
+    assert hasty.n_epochs_ == best + 1 + 2  # the best epoch, then the patience
+    model = RecurrentClassifier(max_epochs=3, random_state=0).fit(values[:100], y[:100],
+                                                                  validation_data=(values[100:], y[100:]))
+    assert model.n_epochs_ == 3
+    with pytest.raises(ValueError, match="classes"):
+        fit_together([RecurrentClassifier()], [(values[:100], y[:100], values[100:], np.full(50, "other"))])
+
+
+def test_the_masked_optimiser_is_adam_and_leaves_members_out_untouched():
+    torch.manual_seed(0)
+    start = torch.randn(3, 5)
+    stacked = torch.nn.Parameter(start.clone())
+    reference = [torch.nn.Parameter(start[k].clone()) for k in range(3)]
+    masked = _MaskedAdam([stacked], torch.tensor([0.1, 0.1, 0.1]))
+    plain = [torch.optim.Adam([p], lr=0.1) for p in reference]
+    for step in range(6):
+        members = torch.tensor([0, 2] if step % 2 else [0, 1, 2])  # member 1 sits out every other step
+        target = torch.randn(5)
+        stacked.grad = None
+        ((stacked[members] - target) ** 2).sum().backward()
+        before = stacked.detach().clone()
+        masked.step(members)
+        for k in members.tolist():
+            plain[k].zero_grad()
+            ((reference[k] - target) ** 2).sum().backward()
+            plain[k].step()
+        if step % 2:
+            assert torch.equal(stacked[1], before[1])
+    for k in range(3):
+        torch.testing.assert_close(stacked[k], reference[k].detach())
+
+
+def test_padded_units_of_a_stack_stay_silent():
+    stack = RecurrentStack(4, [3, 8], 2, "lstm", [torch.Generator().manual_seed(k) for k in range(2)])
+    x = torch.randn(2, 5, 17, 4)
+    alone = stack.member(0)
+    torch.testing.assert_close(stack(x)[0], alone(x[:1])[0])
+    stack(x).sum().backward()
+    assert torch.all(stack.w_state.grad[0, 3:] == 0) and torch.all(stack.w_input.grad[0, :, :, 3:] == 0)

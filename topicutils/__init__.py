@@ -14,6 +14,7 @@ Modules, one concept each:
 - :mod:`topicutils.splits` – the paper's split and any grouped CV over sessions;
 - :mod:`topicutils.selection` – forward greedy feature selection;
 - :mod:`topicutils.models`, :mod:`topicutils.baselines`, :mod:`topicutils.recurrent` – the models;
+- :mod:`topicutils.search` – the grid search that trains all recurrent fits at once;
 - :mod:`topicutils.experiments` – the experiment runner and its cached, tidy results;
 - :mod:`topicutils.tables`, :mod:`topicutils.reference` – our scores beside the paper's;
 - :mod:`topicutils.importance` – selection curves and SHAP values;

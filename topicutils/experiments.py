@@ -10,11 +10,15 @@ training rows only), tunes it by grid search with 5-fold stratified CV on macro 
 the best setting on the same five folds and scores each of the five fold models on every
 evaluation set, as the paper does (Hadjiantonis et al., 2024, Sec. V-D). Baselines go
 through the same path (:class:`topicutils.models.ModelSpec` says how each is scored).
+The sequence models' searches run on :class:`topicutils.search.StackedGridSearchCV`
+instead, which trains all their fits at once and keeps the best setting's fold models
+(each stopped early on its validation fold, as in the paper); :meth:`ExperimentRunner.run`
+hands it the cells of every split together.
 
 The result of a cell is a tidy table, one row per fold model ("member") and evaluation
 set, with macro and per-class F1, the confusion matrix, the chosen parameters and the fit
 time. Cells are cached on disk (atomically written, keyed by the data, the settings and
-the package's source code), so an interrupted run loses nothing and a rerun reuses them.
+the computing modules' source code), so an interrupted run loses nothing and a rerun reuses them.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass
+from collections import defaultdict
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +44,7 @@ from topicutils.models import ModelSpec, model
 from topicutils.paths import cache_dir
 from topicutils.preprocessing import make_preprocessor, preprocessing_steps
 from topicutils.recurrent import SequenceScaler, sequence_column, wide_sequences
+from topicutils.search import StackedGridSearchCV, fit_searches
 from topicutils.sequences import load_sequences
 from topicutils.sampling import make_balancer
 from topicutils.selection import forward_selection
@@ -71,11 +77,18 @@ def _fingerprint(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 
+#: Modules whose code decides what a cell computes (presentation modules are left out, so
+#: that a change to a plot or a table does not throw the computed cells away).
+COMPUTING_MODULES = ("baselines", "dataset", "experiments", "features", "models", "preprocessing", "recurrent",
+                     "sampling", "search", "selection", "sequences", "splits", "tasks")
+
+
 def code_fingerprint() -> str:
-    """Hash of the package's source, so that cached results never outlive the code."""
+    """Hash of the source of the modules that compute results, so that cached results
+    never outlive the code."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.read_bytes())
+    for name in COMPUTING_MODULES:
+        digest.update((Path(__file__).parent / f"{name}.py").read_bytes())
     return digest.hexdigest()[:16]
 
 
@@ -132,6 +145,7 @@ class ExperimentRunner:
         self._splits: dict[str, list[Split]] = {}
         self._rows: dict[str, pd.DataFrame] = {}
         self._sequences = None if sequences is None else sequences.set_axis(self.utterances.index)
+        self._searched: dict[tuple[Cell, str], tuple[StackedGridSearchCV, float]] = {}
         self.data_dir = data_dir  # where the sequences are read, for sequence models
         data = [int(pd.util.hash_pandas_object(self.utterances.astype({"label": str}), index=True).sum())]
         if sequences is not None:
@@ -175,8 +189,11 @@ class ExperimentRunner:
         return view, X, y.reindex(rows.index)
 
     # -- caching ---------------------------------------------------------------------
+    def _cache_path(self, kind: str, key: dict) -> Path:
+        return cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
+
     def _cached(self, kind: str, key: dict, compute):
-        path = cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
+        path = self._cache_path(kind, key)
         if self.use_cache and path.is_file():
             return json.loads(path.read_text())
         value = compute()
@@ -279,6 +296,13 @@ class ExperimentRunner:
             fitted = [self.pipeline(spec, columns, balance_on, view.seed).set_params(model__feature=f).fit(X_train, y_train)
                       for f in ranking[:3]]
             return fitted, {"features": ranking[:3]}, np.nan
+        if spec.inputs == "sequence":
+            key = (cell, task_name)
+            if key not in self._searched:
+                key = (replace(cell, tasks=(task_name,)), task_name)
+                self.search_sequences([key[0]], progress=False)
+            search = self._searched[key][0]
+            return search.best_estimators_, search.best_params_, float(search.best_score_)
         pipe = self.pipeline(spec, columns, balance_on, view.seed)
         folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
         search = GridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, scoring="f1_macro", n_jobs=self.n_jobs,
@@ -286,6 +310,27 @@ class ExperimentRunner:
         refit = cross_validate(pipe.set_params(**search.best_params_), X_train, y_train, cv=folds,
                                return_estimator=True, n_jobs=self.n_jobs)
         return list(refit["estimator"]), search.best_params_, float(search.best_score_)
+
+    def search_sequences(self, cells: list[Cell], progress: bool = True) -> None:
+        """Grid-search the sequence models of ``cells`` (every task of each), training all
+        their fits together (:func:`topicutils.search.fit_searches`); :meth:`members`
+        then reads the results. The fits of all cells with one model, group and feature
+        set share stacks, so passing the cells of every seed at once is fastest."""
+        searches, data, keys = [], [], []
+        for cell in cells:
+            spec = model(cell.model)
+            for task_name in (t for t in cell.tasks if t in spec.tasks):
+                columns = self.cell_columns(cell, task_name, spec.inputs)
+                view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
+                pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name), view.seed)
+                folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
+                searches.append(StackedGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds))
+                data.append((X.iloc[view.train], y.iloc[view.train].astype(str)))
+                keys.append((cell, task_name))
+        start = time.perf_counter()
+        fit_searches(searches, data, n_jobs=self.n_jobs, progress=progress)
+        share = (time.perf_counter() - start) / max(len(keys), 1)  # wall time, shared out evenly
+        self._searched.update({key: (search, share) for key, search in zip(keys, searches)})
 
     def run_cell(self, cell: Cell) -> pd.DataFrame:
         """Run (or read from the cache) one cell; return its tidy results."""
@@ -298,7 +343,7 @@ class ExperimentRunner:
         for task_name in tasks:
             start = time.perf_counter()
             members, params, cv_score = self.members(spec, cell, task_name)
-            seconds = time.perf_counter() - start
+            seconds = time.perf_counter() - start + self._searched.get((cell, task_name), (None, 0.0))[1]
             fitted[task_name] = members
             records += self._score(cell, task_name, members, dict(best_params=json.dumps(params, default=str),
                                                                   cv_f1=cv_score, fit_seconds=seconds))
@@ -325,7 +370,16 @@ class ExperimentRunner:
         return rows
 
     def run(self, cells: list[Cell], *, progress: bool = True) -> pd.DataFrame:
-        """Run every cell (cached ones are read back) and return all results in one table."""
+        """Run every cell (cached ones are read back) and return all results in one table.
+        The sequence models of cells not yet cached are trained first, all splits of one
+        model, group and feature set together."""
+        pending = defaultdict(list)
+        for c in cells:
+            done = all((c, t) in self._searched for t in c.tasks) or (self.use_cache and self._cache_path("cell", asdict(c)).is_file())
+            if model(c.model).inputs == "sequence" and not done:
+                pending[(c.group, c.model, c.features)].append(c)
+        for batch in tqdm(list(pending.values()), desc="sequence models", disable=not progress or not pending):
+            self.search_sequences(batch, progress=False)
         parts = [self.run_cell(c) for c in tqdm(cells, desc="experiments", disable=not progress)]
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 

@@ -27,6 +27,7 @@ from sklearn.metrics import f1_score
 from sklearn.model_selection import train_test_split
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
+from tqdm.auto import tqdm
 
 
 def sequence_column(signal: str, step: int) -> str:
@@ -49,51 +50,130 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
     return torch.from_numpy(np.require(values, dtype=np.float32, requirements=["C", "W"]))  # pandas may hand out read-only views
 
 
-class VariationalRecurrent(nn.Module):
-    """One LSTM or GRU layer unrolled over the steps, with per-sequence dropout masks on
-    the inputs and on the recurrent state, and a dense output layer on the last state."""
+#: Gate blocks of each cell kind, in the order their weights are laid out.
+GATES = {"lstm": 4, "gru": 3}
 
-    def __init__(self, n_inputs: int, hidden: int, n_classes: int, cell: str = "gru",
-                 dropout: float = 0.1, recurrent_dropout: float = 0.1):
+
+def _uniform(shape, bound: float, generator) -> torch.Tensor:
+    return torch.empty(shape).uniform_(-bound, bound, generator=generator)
+
+
+class RecurrentStack(nn.Module):
+    """Several one-layer LSTMs or GRUs, each with a dense output layer on its last state,
+    stacked on a leading *model* axis so that one call runs them all.
+
+    The members may differ in hidden size: their weights are padded to the largest and
+    the padded units are masked to zero in every call, so they stay zero and get no
+    gradient. Each member is initialised as :class:`torch.nn.Linear` would be (uniform in
+    ±1/√fan-in), from its own generator, so a member does not depend on its neighbours.
+    """
+
+    def __init__(self, n_inputs: int, hidden_sizes, n_classes: int, cell: str = "gru", generators=None):
         super().__init__()
-        if cell not in ("lstm", "gru"):
+        if cell not in GATES:
             raise ValueError(f"cell must be 'lstm' or 'gru', not {cell!r}")
-        self.cell, self.hidden, self.dropout, self.recurrent_dropout = cell, hidden, dropout, recurrent_dropout
-        gates = 4 if cell == "lstm" else 3
-        self.input_map = nn.Linear(n_inputs, gates * hidden)
-        self.state_map = nn.Linear(hidden, gates * hidden)
-        self.output = nn.Linear(hidden, n_classes)
+        self.cell, self.hidden_sizes, self.n_inputs, self.n_classes = cell, [int(h) for h in hidden_sizes], n_inputs, n_classes
+        m, width, gates = len(self.hidden_sizes), max(self.hidden_sizes), GATES[cell]
+        self.register_buffer("units", (torch.arange(width)[None] < torch.tensor(self.hidden_sizes)[:, None]).float())
+        self.w_input = nn.Parameter(torch.zeros(m, n_inputs, gates, width))
+        self.b_input = nn.Parameter(torch.zeros(m, gates, width))
+        self.w_state = nn.Parameter(torch.zeros(m, width, gates, width))
+        self.b_state = nn.Parameter(torch.zeros(m, gates, width))
+        self.w_output = nn.Parameter(torch.zeros(m, width, n_classes))
+        self.b_output = nn.Parameter(torch.zeros(m, n_classes))
+        generators = generators or [None] * m
+        with torch.no_grad():
+            for k, (h, generator) in enumerate(zip(self.hidden_sizes, generators)):
+                self.w_input[k, :, :, :h] = _uniform((n_inputs, gates, h), n_inputs ** -0.5, generator)
+                self.b_input[k, :, :h] = _uniform((gates, h), n_inputs ** -0.5, generator)
+                self.w_state[k, :h, :, :h] = _uniform((h, gates, h), h ** -0.5, generator)
+                self.b_state[k, :, :h] = _uniform((gates, h), h ** -0.5, generator)
+                self.w_output[k, :h] = _uniform((h, n_classes), h ** -0.5, generator)
+                self.b_output[k] = _uniform((n_classes,), h ** -0.5, generator)
 
-    def _mask(self, like: torch.Tensor, rate: float) -> torch.Tensor:
-        if not self.training or rate == 0:
-            return torch.ones_like(like)
-        return torch.bernoulli(torch.full_like(like, 1 - rate)) / (1 - rate)
+    @property
+    def width(self) -> int:
+        """Hidden size of the padded state (the largest member's)."""
+        return self.units.shape[1]
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Return class logits for a batch of sequences (batch, steps, inputs)."""
-        batch = x.shape[0]
-        h = x.new_zeros(batch, self.hidden)
-        c = x.new_zeros(batch, self.hidden)
-        input_mask = self._mask(x[:, 0], self.dropout)
-        state_mask = self._mask(h, self.recurrent_dropout)
-        projected = self.input_map(x * input_mask[:, None, :])  # every step at once: (batch, steps, gates)
-        for step in range(x.shape[1]):
-            gi = projected[:, step]
-            gh = self.state_map(h * state_mask)
+    def forward(self, x: torch.Tensor, input_mask=None, state_mask=None, members=None) -> torch.Tensor:
+        """Logits (models, batch, classes) of sequences ``x`` (models, batch, steps, inputs).
+
+        ``input_mask`` (models, batch, inputs) multiplies the inputs and ``state_mask``
+        (models, batch, width) the previous state where it enters the gates, the same at
+        every step. ``members`` (indices) runs only those members, on the leading axis of ``x``.
+        """
+        pick = slice(None) if members is None else members
+        units = self.units[pick]
+        gate_units = units[:, None, :]  # (models, 1, width): zero for the padded units of every gate
+        m, batch, steps, n_inputs = x.shape
+        gates, width = GATES[self.cell], self.width
+        if input_mask is not None:
+            x = x * input_mask[:, :, None, :]
+        w_input = (self.w_input[pick] * gate_units[:, None]).reshape(m, n_inputs, gates * width)
+        projected = torch.bmm(x.reshape(m, batch * steps, n_inputs), w_input).view(m, batch, steps, gates, width)
+        projected = projected + (self.b_input[pick] * gate_units)[:, None, None]  # every step at once
+        w_state = (self.w_state[pick] * units[:, :, None, None] * gate_units[:, None]).reshape(m, width, gates * width)
+        b_state = (self.b_state[pick] * gate_units)[:, None]
+        h = x.new_zeros(m, batch, width)
+        c = x.new_zeros(m, batch, width)
+        for step in range(steps):
+            gi = projected[:, :, step]
+            gh = torch.bmm(h if state_mask is None else h * state_mask, w_state).view(m, batch, gates, width) + b_state
             if self.cell == "lstm":
-                i, f, g, o = (gi + gh).chunk(4, dim=1)
+                i, f, g, o = (gi + gh).unbind(2)
                 c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
                 h = torch.sigmoid(o) * torch.tanh(c)
             else:
-                ir, iz, in_ = gi.chunk(3, dim=1)
-                hr, hz, hn = gh.chunk(3, dim=1)
-                r, z = torch.sigmoid(ir + hr), torch.sigmoid(iz + hz)
-                h = (1 - z) * torch.tanh(in_ + r * hn) + z * h  # the carried state is not masked
-        return self.output(h)
+                r = torch.sigmoid(gi[:, :, 0] + gh[:, :, 0])
+                z = torch.sigmoid(gi[:, :, 1] + gh[:, :, 1])
+                h = (1 - z) * torch.tanh(gi[:, :, 2] + r * gh[:, :, 2]) + z * h  # the carried state is not masked
+        return torch.bmm(h, self.w_output[pick] * units[:, :, None]) + self.b_output[pick][:, None]
+
+    def member(self, k: int) -> RecurrentStack:
+        """A stack of one: a copy of member ``k`` at its own hidden size."""
+        h = self.hidden_sizes[k]
+        one = RecurrentStack(self.n_inputs, [h], self.n_classes, self.cell)
+        with torch.no_grad():
+            one.w_input.copy_(self.w_input[k:k + 1, :, :, :h])
+            one.b_input.copy_(self.b_input[k:k + 1, :, :h])
+            one.w_state.copy_(self.w_state[k:k + 1, :h, :, :h])
+            one.b_state.copy_(self.b_state[k:k + 1, :, :h])
+            one.w_output.copy_(self.w_output[k:k + 1, :h])
+            one.b_output.copy_(self.b_output[k:k + 1])
+        return one
+
+
+def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
+    """Inverted-dropout mask: 0 with probability ``rate``, else 1 / (1 − rate)."""
+    if rate == 0:
+        return torch.ones(shape)
+    return torch.bernoulli(torch.full(shape, 1 - rate), generator=generator) / (1 - rate)
+
+
+class VariationalRecurrent(nn.Module):
+    """One LSTM or GRU layer unrolled over the steps, with per-sequence dropout masks on
+    the inputs and on the recurrent state (in training mode), and a dense output layer on
+    the last state: a :class:`RecurrentStack` of one, called on (batch, steps, inputs)."""
+
+    def __init__(self, n_inputs: int, hidden: int, n_classes: int, cell: str = "gru",
+                 dropout: float = 0.1, recurrent_dropout: float = 0.1, stack: RecurrentStack | None = None):
+        super().__init__()
+        self.stack = stack if stack is not None else RecurrentStack(n_inputs, [hidden], n_classes, cell)
+        self.cell, self.hidden, self.dropout, self.recurrent_dropout = cell, hidden, dropout, recurrent_dropout
+
+    def _mask(self, like: torch.Tensor, rate: float) -> torch.Tensor:
+        return dropout_mask(like.shape, rate if self.training else 0)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Return class logits for a batch of sequences (batch, steps, inputs)."""
+        input_mask = self._mask(x[:, 0], self.dropout)
+        state_mask = self._mask(x.new_empty(x.shape[0], self.hidden), self.recurrent_dropout)
+        return self.stack(x[None], input_mask[None], state_mask[None])[0]
 
 
 class RecurrentClassifier(ClassifierMixin, BaseEstimator):
-    """An LSTM or GRU sequence classifier with early stopping on a validation split.
+    """An LSTM or GRU sequence classifier with early stopping on validation rows.
 
     Parameters
     ----------
@@ -110,7 +190,8 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
         Training stops after ``patience`` epochs without a lower validation loss; the
         weights of the best epoch are kept.
     validation_fraction : float
-        Stratified share of the training rows held out for early stopping.
+        Stratified share of the training rows held out for early stopping when ``fit``
+        is given no validation rows.
     n_steps : int
         Time steps per sequence (17: 2 s before to 2 s after the utterance's end at 4 Hz).
     random_state : int or None
@@ -135,53 +216,16 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
         self.threads = threads
 
-    def _epoch(self, model, optimiser, loss, X, y, generator) -> float:
-        model.train()
-        order = torch.randperm(len(X), generator=generator)
-        total = 0.0
-        for start in range(0, len(X), self.batch_size):
-            batch = order[start:start + self.batch_size]
-            optimiser.zero_grad()
-            value = loss(model(X[batch]), y[batch])
-            value.backward()
-            optimiser.step()
-            total += value.item() * len(batch)
-        return total / len(X)
-
-    def fit(self, X, y):
-        """Train on sequences ``X`` (wide table or 3-D array) and classes ``y``."""
-        torch.set_num_threads(self.threads)
-        torch.manual_seed(0 if self.random_state is None else self.random_state)
-        generator = torch.Generator().manual_seed(0 if self.random_state is None else self.random_state)
-        self.classes_, codes = np.unique(np.asarray(y), return_inverse=True)
-        data = to_tensor(X, self.n_steps)
-        fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=self.validation_fraction,
-                                              stratify=codes, random_state=self.random_state)
-        targets = torch.as_tensor(codes, dtype=torch.long)
-        model = VariationalRecurrent(data.shape[2], self.hidden_size, len(self.classes_), self.cell,
-                                     self.dropout, self.recurrent_dropout)
-        optimiser = torch.optim.Adam(model.parameters(), lr=self.learning_rate)
-        loss = nn.CrossEntropyLoss()
-        best, best_state, waited, self.history_ = np.inf, None, 0, []
-        for epoch in range(self.max_epochs):
-            train_loss = self._epoch(model, optimiser, loss, data[fit_rows], targets[fit_rows], generator)
-            model.eval()
-            with torch.no_grad():
-                logits = model(data[val_rows])
-                val_loss = float(loss(logits, targets[val_rows]))
-            val_f1 = f1_score(codes[val_rows], logits.argmax(1).numpy(), average="macro")
-            self.history_.append(dict(epoch=epoch + 1, train_loss=train_loss, val_loss=val_loss, val_f1=val_f1))
-            if val_loss < best - 1e-6:
-                best, waited = val_loss, 0
-                best_state = {k: v.clone() for k, v in model.state_dict().items()}
-            else:
-                waited += 1
-                if waited >= self.patience:
-                    break
-        model.load_state_dict(best_state)
-        self.module_ = model.eval()
-        self.n_epochs_ = len(self.history_)
-        return self
+    def fit(self, X, y, validation_data=None):
+        """Train on sequences ``X`` (wide table or 3-D array) and classes ``y``, stopping
+        early on ``validation_data`` = (X, y) if given, else on a stratified share of ``X``."""
+        if validation_data is None:
+            codes = np.unique(np.asarray(y), return_inverse=True)[1]
+            fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=self.validation_fraction,
+                                                  stratify=codes, random_state=self.random_state)
+            data = to_tensor(X, self.n_steps)
+            X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
+        return fit_together([self], [(X, y, *validation_data)])[0]
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (softmax of the output layer), in the order of ``classes_``."""
@@ -191,6 +235,154 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[self.predict_proba(X).argmax(axis=1)]
+
+
+class _MaskedAdam:
+    """Adam (as :class:`torch.optim.Adam` without weight decay) on parameters stacked on a
+    leading model axis, stepping only the members given: each member has its own step
+    count and learning rate, and a member that sits a step out is left exactly as it was
+    (a plain optimiser would still move it by its momentum)."""
+
+    def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
+        self.params = list(params)
+        self.learning_rates, self.betas, self.eps = learning_rates, betas, eps
+        self.steps = torch.zeros(len(learning_rates))
+        self.first = [torch.zeros_like(p) for p in self.params]
+        self.second = [torch.zeros_like(p) for p in self.params]
+
+    @torch.no_grad()
+    def step(self, members: torch.Tensor) -> None:
+        beta1, beta2 = self.betas
+        self.steps[members] += 1
+        steps = self.steps[members]
+        step_size = self.learning_rates[members] / (1 - beta1 ** steps)
+        root_correction = (1 - beta2 ** steps).sqrt()
+        for p, first, second in zip(self.params, self.first, self.second):
+            shape = (-1,) + (1,) * (p.dim() - 1)
+            grad = p.grad[members]
+            m = first[members].lerp_(grad, 1 - beta1)
+            v = second[members].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            first[members], second[members] = m, v
+            p[members] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
+
+
+def _padded(tensors, width: int | None = None) -> torch.Tensor:
+    """Stack tensors of different lengths on a new first axis, zero-padded to the longest."""
+    width = width or max(len(t) for t in tensors)
+    out = tensors[0].new_zeros((len(tensors), width) + tuple(tensors[0].shape[1:]))
+    for k, t in enumerate(tensors):
+        out[k, :len(t)] = t
+    return out
+
+
+def fit_together(estimators, datasets, progress: bool = False):
+    """Fit several :class:`RecurrentClassifier` at once, each on its own data, as one
+    :class:`RecurrentStack`; return the estimators, fitted.
+
+    ``datasets[k]`` is ``(X, y, X_val, y_val)`` for ``estimators[k]``. Each member keeps
+    its own settings (hidden and batch size, dropout, learning rate, epochs, patience,
+    seed), batches, dropout masks and early stopping on its validation rows, so a member
+    learns as it would alone (up to floating-point rounding); stacking only saves the
+    per-batch overhead that dominates such small networks on a CPU. All must share
+    ``cell``, ``n_steps``, the number of classes and the inputs.
+    """
+    if len({(e.cell, e.n_steps) for e in estimators}) != 1:
+        raise ValueError("estimators fitted together must share cell and n_steps")
+    first = estimators[0]
+    torch.set_num_threads(first.threads)
+    generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
+    train_x, train_y, val_x, val_y = [], [], [], []
+    for e, (X, y, X_val, y_val) in zip(estimators, datasets):
+        e.classes_, codes = np.unique(np.asarray(y), return_inverse=True)
+        unknown = set(np.asarray(y_val)) - set(e.classes_)
+        if unknown:
+            raise ValueError(f"validation rows have classes {sorted(unknown)} that the training rows lack")
+        train_x.append(to_tensor(X, e.n_steps))
+        train_y.append(torch.as_tensor(codes, dtype=torch.long))
+        val_x.append(to_tensor(X_val, e.n_steps))
+        val_y.append(torch.as_tensor(np.searchsorted(e.classes_, np.asarray(y_val)), dtype=torch.long))
+    n_classes = {len(e.classes_) for e in estimators}
+    if len(n_classes) != 1 or len({x.shape[2] for x in train_x + val_x}) != 1:
+        raise ValueError("estimators fitted together must see the same number of classes and of inputs")
+    n_classes, n_inputs = n_classes.pop(), train_x[0].shape[2]
+    stack = RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, first.cell, generators)
+    optimiser = _MaskedAdam(stack.parameters(), torch.tensor([float(e.learning_rate) for e in estimators]))
+
+    offsets = np.cumsum([0] + [len(x) for x in train_x])
+    all_x, all_y = torch.cat(train_x), torch.cat(train_y)
+    val_lengths = torch.tensor([len(x) for x in val_x])
+    val_x, val_y = _padded(val_x), _padded(val_y)
+    val_weight = (torch.arange(val_x.shape[1])[None] < val_lengths[:, None]).float() / val_lengths[:, None]
+
+    m = len(estimators)
+    best_loss, waited, stopped = np.full(m, np.inf), np.zeros(m, int), np.zeros(m, bool)
+    best = [p.detach().clone() for p in stack.parameters()]
+    histories = [[] for _ in estimators]
+    for epoch in tqdm(range(max(e.max_epochs for e in estimators)), desc="epochs", disable=not progress, leave=False):
+        running = [k for k, e in enumerate(estimators) if not stopped[k] and epoch < e.max_epochs]
+        if not running:
+            break
+        stack.train()
+        orders = {k: torch.randperm(len(train_x[k]), generator=generators[k]) for k in running}
+        batches = {k: -(-len(orders[k]) // estimators[k].batch_size) for k in running}
+        train_loss = np.zeros(m)
+        for step in range(max(batches.values())):
+            active = [k for k in running if step < batches[k]]
+            rows = [orders[k][step * estimators[k].batch_size:(step + 1) * estimators[k].batch_size] + offsets[k]
+                    for k in active]
+            width = max(len(r) for r in rows)
+            index = torch.zeros(len(active), width, dtype=torch.long)
+            weight = torch.zeros(len(active), width)
+            input_mask = torch.zeros(len(active), width, n_inputs)
+            state_mask = torch.ones(len(active), width, stack.width)
+            for j, (k, r) in enumerate(zip(active, rows)):
+                e = estimators[k]
+                index[j, :len(r)], index[j, len(r):] = r, r[0]
+                weight[j, :len(r)] = 1 / len(r)
+                input_mask[j, :len(r)] = dropout_mask((len(r), n_inputs), e.dropout, generators[k])
+                state_mask[j, :len(r), :e.hidden_size] = dropout_mask((len(r), e.hidden_size), e.recurrent_dropout,
+                                                                      generators[k])
+            members = torch.tensor(active)
+            logits = stack(all_x[index], input_mask, state_mask, members=None if len(active) == m else members)
+            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
+                                                 reduction="none").view(len(active), width)
+            per_member = (losses * weight).sum(dim=1)
+            for p in stack.parameters():
+                p.grad = None
+            per_member.sum().backward()
+            optimiser.step(members)
+            train_loss[active] += per_member.detach().numpy() * np.array([len(r) for r in rows])
+        stack.eval()
+        members = torch.tensor(running)
+        with torch.no_grad():
+            logits = stack(val_x[members], members=members)
+            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), val_y[members].reshape(-1),
+                                                 reduction="none").view(len(running), -1)
+            val_loss = (losses * val_weight[members]).sum(dim=1).numpy()
+        improved = np.zeros(m, bool)
+        for j, k in enumerate(running):
+            n_val = int(val_lengths[k])
+            f1 = f1_score(val_y[k, :n_val].numpy(), logits[j, :n_val].argmax(1).numpy(), average="macro")
+            histories[k].append(dict(epoch=epoch + 1, train_loss=train_loss[k] / len(train_x[k]),
+                                     val_loss=float(val_loss[j]), val_f1=f1))
+            if val_loss[j] < best_loss[k] - 1e-6:
+                best_loss[k], waited[k], improved[k] = val_loss[j], 0, True
+            else:
+                waited[k] += 1
+                stopped[k] = waited[k] >= estimators[k].patience
+        if improved.any():
+            keep = torch.from_numpy(improved)
+            with torch.no_grad():
+                for saved, p in zip(best, stack.parameters()):
+                    saved[keep] = p[keep]
+    with torch.no_grad():
+        for saved, p in zip(best, stack.parameters()):
+            p.copy_(saved)
+    for k, e in enumerate(estimators):
+        e.module_ = VariationalRecurrent(n_inputs, e.hidden_size, n_classes, e.cell, e.dropout, e.recurrent_dropout,
+                                         stack=stack.member(k)).eval()
+        e.history_, e.n_epochs_ = histories[k], len(histories[k])
+    return estimators
 
 
 class SequenceScaler(BaseEstimator):
