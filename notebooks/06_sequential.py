@@ -85,5 +85,8 @@ results.record("06_sequential", table1=table1, table2=table2,
 # ## Recap
 # - The LSTM and GRU see the 17 samples of 47 signals; their recurrent dropout is our own
 #   variational cell (`topicutils.recurrent`), as PyTorch's fused layers have none.
+# - Each fold model stops early on its validation fold, as in the paper; the grid search
+#   trains all its fits (every setting, fold and seed of a table cell) at once, as one
+#   stacked network per batch and hidden size.
 # - They run through the same runner, splits and scoring as the classic models, so their
 #   rows in Tables 1 and 2 compare like with like.

@@ -150,3 +150,9 @@ def test_the_cache_key_covers_every_module_the_runner_computes_with():
                              "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
                             capture_output=True, text=True, check=True).stdout.split()
     assert set(loaded) - {"paths"} == set(experiments.COMPUTING_MODULES)  # paths says where, not what
+
+
+def test_comments_and_docstrings_do_not_change_the_cache_key():
+    source = 'def f(x):\n    """Say what."""\n    return x + 1  # a comment\n'
+    assert experiments._code(source) == experiments._code('def f(x):\n    return x + 1\n')
+    assert experiments._code(source) != experiments._code('def f(x):\n    return x + 2\n')

@@ -23,6 +23,7 @@ the computing modules' source code), so an interrupted run loses nothing and a r
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 import os
@@ -83,12 +84,23 @@ COMPUTING_MODULES = ("baselines", "dataset", "experiments", "features", "models"
                      "sampling", "search", "selection", "sequences", "splits", "tasks")
 
 
+def _code(source: str) -> str:
+    """The code of a module without its comments and docstrings (its syntax tree)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) \
+                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
 def code_fingerprint() -> str:
-    """Hash of the source of the modules that compute results, so that cached results
-    never outlive the code."""
+    """Hash of the code of the modules that compute results (comments and docstrings
+    aside), so that cached results never outlive the code."""
     digest = hashlib.sha256()
     for name in COMPUTING_MODULES:
-        digest.update((Path(__file__).parent / f"{name}.py").read_bytes())
+        digest.update(_code((Path(__file__).parent / f"{name}.py").read_text()).encode())
     return digest.hexdigest()[:16]
 
 
@@ -378,9 +390,12 @@ class ExperimentRunner:
             done = all((c, t) in self._searched for t in c.tasks) or (self.use_cache and self._cache_path("cell", asdict(c)).is_file())
             if model(c.model).inputs == "sequence" and not done:
                 pending[(c.group, c.model, c.features)].append(c)
+        finished = {}
         for batch in tqdm(list(pending.values()), desc="sequence models", disable=not progress or not pending):
             self.search_sequences(batch, progress=False)
-        parts = [self.run_cell(c) for c in tqdm(cells, desc="experiments", disable=not progress)]
+            finished.update({c: self.run_cell(c) for c in batch})  # cached at once: a stopped run keeps the batch
+        parts = [finished[c] if c in finished else self.run_cell(c)
+                 for c in tqdm(cells, desc="experiments", disable=not progress)]
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 

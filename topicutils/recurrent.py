@@ -11,10 +11,13 @@ enters the gates. PyTorch's fused ``nn.LSTM``/``nn.GRU`` have no recurrent dropo
 
 :class:`RecurrentClassifier` wraps it with ``fit``/``predict``/``predict_proba`` and
 ``random_state``, so the grid search, the runner and pipelines drive it like any other
-model. It is a thin wrapper of our own rather than skorch: what it needs beyond a plain
-training loop (reshaping the wide table of ``signal@step`` columns, a stratified
-validation split for early stopping, class names in and out) is a few lines here, and
-skorch would add a dependency and a second way of configuring the same loop.
+model. Such small networks spend most of their time on a CPU in per-batch overhead, so
+training is done by :func:`fit_together`, which fits many classifiers at once as one
+:class:`RecurrentStack`: a member learns as it would alone, in a fraction of the time
+(``benchmarks/`` has the numbers). That, more than anything, is why this is a wrapper of
+our own rather than skorch, which trains one network per ``fit``; the rest it would give
+(reshaping the wide ``signal@step`` table, a validation split, class names in and out)
+is a few lines here.
 """
 
 from __future__ import annotations
