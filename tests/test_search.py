@@ -1,5 +1,7 @@
-"""The stacked grid search of the recurrent models: what each fit may see, what is
-scored, and that training fits together changes nothing but the time."""
+"""The grid search with the preprocessing fitted once per fold: what each fit may see,
+what is scored, that it chooses and returns what scikit-learn's GridSearchCV and a refit
+would, and that training fits together (stacked networks, forests cut from a larger one)
+changes nothing but the time."""
 
 from __future__ import annotations
 
@@ -7,14 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 from sklearn.metrics import f1_score
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import GridSearchCV, StratifiedKFold, cross_validate
 
 from conftest import synthetic_sequences, synthetic_utterances
 from topicutils import search as search_module
 from topicutils.experiments import Cell, ExperimentRunner, grid
 from topicutils.models import model
 from topicutils.recurrent import SequenceScaler
-from topicutils.search import StackedGridSearchCV, fit_searches
+from topicutils.search import FoldGridSearchCV, fit_searches
 from topicutils.splits import PaperSplit
 
 GRID = {"model__hidden_size": [4, 8], "model__max_epochs": [3], "model__batch_size": [32]}
@@ -33,7 +35,7 @@ def _search(runner, split=0, task="three_class", param_grid=GRID):
     view, X, y = runner.task_data("all", split, task, columns)
     pipe = runner.pipeline(model("GRU"), columns, runner.balance_feature(cell, task), view.seed)
     folds = StratifiedKFold(3, shuffle=True, random_state=view.seed)
-    return StackedGridSearchCV(pipe, param_grid, cv=folds), X.iloc[view.train], y.iloc[view.train].astype(str)
+    return FoldGridSearchCV(pipe, param_grid, cv=folds), X.iloc[view.train], y.iloc[view.train].astype(str)
 
 
 def test_scalers_and_balancing_see_each_folds_training_rows_only(monkeypatch):
@@ -95,3 +97,38 @@ def test_the_runner_trains_every_split_of_a_sequence_model_at_once(monkeypatch):
     assert calls == [4]  # two splits × two tasks, one call
     one_by_one = pd.concat([_runner(use_cache=False).run_cell(c) for c in cells], ignore_index=True)
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
+
+
+@pytest.mark.parametrize("name", ["DT", "RF", "SVM", "MLP"])
+def test_classic_models_come_out_as_gridsearchcv_and_a_refit_give_them(name):
+    runner = _runner()
+    cell = Cell("all", 0, name)
+    columns = runner.cell_columns(cell, "three_class")
+    view, X, y = runner.task_data("all", 0, "three_class", columns)
+    X, y = X.iloc[view.train], y.iloc[view.train].astype(str)
+    pipe = runner.pipeline(model(name), columns, runner.balance_feature(cell, "three_class"), view.seed)
+    grid = {"DT": {"model__max_depth": [2, 5, None], "model__min_samples_split": [2, 20]},
+            "RF": {"model__n_estimators": [5, 20, 10], "model__max_depth": [3, None]},
+            "SVM": {"model__C": [0.1, 10]}, "MLP": {"model__hidden_layer_sizes": [(4,), (16,)]}}[name]
+    folds = StratifiedKFold(3, shuffle=True, random_state=view.seed)
+    ours = FoldGridSearchCV(pipe, grid, cv=folds, n_jobs=2).fit(X, y)
+    theirs = GridSearchCV(pipe, grid, cv=folds, scoring="f1_macro", refit=False).fit(X, y)
+    assert ours.best_params_ == theirs.best_params_
+    np.testing.assert_allclose(ours.cv_results_["mean_test_score"], theirs.cv_results_["mean_test_score"], atol=1e-12)
+    refit = cross_validate(pipe.set_params(**theirs.best_params_), X, y, cv=folds, return_estimator=True)["estimator"]
+    for mine, reference in zip(ours.best_estimators_, refit):
+        np.testing.assert_array_equal(mine.predict_proba(X) if name != "SVM" else mine.predict(X),
+                                      reference.predict_proba(X) if name != "SVM" else reference.predict(X))
+
+
+def test_a_forest_of_k_trees_is_the_first_k_trees_of_a_larger_one():
+    from sklearn.datasets import make_classification
+    from sklearn.ensemble import RandomForestClassifier
+
+    from topicutils.search import forest_prefix
+
+    X, y = make_classification(300, 8, random_state=0)
+    large = RandomForestClassifier(n_estimators=40, max_depth=4, random_state=3).fit(X, y)
+    small = RandomForestClassifier(n_estimators=15, max_depth=4, random_state=3).fit(X, y)
+    np.testing.assert_array_equal(forest_prefix(large, 15).predict_proba(X), small.predict_proba(X))
+    assert len(large.estimators_) == 40  # the larger forest is left whole

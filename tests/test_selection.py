@@ -25,3 +25,38 @@ def test_forward_selection_is_deterministic():
     y = rng.choice(["x", "y", "z"], 120)
     first = forward_selection(X, y, 3, cv=3, random_state=4)
     pd.testing.assert_frame_equal(first, forward_selection(X, y, 3, cv=3, random_state=4))
+
+
+def test_a_search_continued_from_its_first_steps_equals_one_run_from_nothing():
+    rng = np.random.default_rng(2)
+    X = pd.DataFrame(rng.normal(size=(150, 6)), columns=list("abcdef"))
+    y = np.where(X["a"] + 0.5 * X["c"] + rng.normal(scale=0.5, size=150) > 0, "x", "y")
+    whole = forward_selection(X, y, 4, cv=3, random_state=1)
+    continued = forward_selection(X, y, 4, cv=3, random_state=1, start=forward_selection(X, y, 2, cv=3, random_state=1))
+    pd.testing.assert_frame_equal(continued, whole)
+
+
+def test_the_runner_keeps_one_search_per_split_and_extends_it(monkeypatch):
+    from conftest import synthetic_utterances
+    from topicutils import experiments
+    from topicutils.experiments import ExperimentRunner
+    from topicutils.splits import PaperSplit
+
+    steps_run = []
+    original = experiments.forward_selection
+
+    def spy(X, y, n, *args, start=None, **kwargs):
+        steps_run.append(n - len(start))
+        return original(X, y, n, *args, start=start, **kwargs)
+
+    monkeypatch.setattr(experiments, "forward_selection", spy)
+    runner = ExperimentRunner(synthetic_utterances(), PaperSplit(n_repeats=1, min_holdout_per_class=3), cv=3, n_jobs=1)
+    short = runner.selection_table("all", 0, "step1", n=2)
+    longer = runner.selection_table("all", 0, "step1", n=4)
+    again = runner.selection_table("all", 0, "step1", n=3)
+    assert steps_run == [2, 2]  # the third call is served by the stored search
+    pd.testing.assert_frame_equal(longer.iloc[:2], short)
+    pd.testing.assert_frame_equal(again, longer.iloc[:3])
+    fresh = ExperimentRunner(synthetic_utterances(), PaperSplit(n_repeats=1, min_holdout_per_class=3), cv=3, n_jobs=1,
+                             use_cache=False)
+    pd.testing.assert_frame_equal(fresh.selection_table("all", 0, "step1", n=4), longer)

@@ -6,14 +6,14 @@ one or more tasks on that split. For each task, the runner builds the pipeline
     per-participant z-score → imputation → min–max to [−1, 1] → selective balancing → model
 
 (everything before the model fitted on training rows only, the balancing applied to
-training rows only), tunes it by grid search with 5-fold stratified CV on macro F1, refits
-the best setting on the same five folds and scores each of the five fold models on every
-evaluation set, as the paper does (Hadjiantonis et al., 2024, Sec. V-D). Baselines go
-through the same path (:class:`topicutils.models.ModelSpec` says how each is scored).
-The sequence models' searches run on :class:`topicutils.search.StackedGridSearchCV`
-instead, which trains all their fits at once and keeps the best setting's fold models
-(each stopped early on its validation fold, as in the paper); :meth:`ExperimentRunner.run`
-hands it the cells of every split together.
+training rows only), tunes it by grid search with 5-fold stratified CV on macro F1 and
+scores each of the best setting's five fold models on every evaluation set, as the paper
+does (Hadjiantonis et al., 2024, Sec. V-D). The searches run on
+:class:`topicutils.search.FoldGridSearchCV`, which fits the preprocessing once per fold
+and keeps the fold models; the sequence models' fits (each stopped early on its
+validation fold, as in the paper) are trained together, and :meth:`ExperimentRunner.run`
+hands it the cells of every split at once. Baselines go through the same path
+(:class:`topicutils.models.ModelSpec` says how each is scored).
 
 The result of a cell is a tidy table, one row per fold model ("member") and evaluation
 set, with macro and per-class F1, the confusion matrix, the chosen parameters and the fit
@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 from imblearn.pipeline import Pipeline
 from sklearn.metrics import confusion_matrix, f1_score
-from sklearn.model_selection import GridSearchCV, StratifiedKFold, cross_validate
+from sklearn.model_selection import StratifiedKFold
 from tqdm.auto import tqdm
 
 from topicutils.dataset import PAPER_VARIANT, load_utterances
@@ -45,10 +45,11 @@ from topicutils.models import ModelSpec, model
 from topicutils.paths import cache_dir
 from topicutils.preprocessing import make_preprocessor, preprocessing_steps
 from topicutils.recurrent import SequenceScaler, sequence_column, wide_sequences
-from topicutils.search import StackedGridSearchCV, fit_searches
+from topicutils.search import FoldGridSearchCV, fit_searches
 from topicutils.sequences import load_sequences
+from topicutils.profiling import timed
 from topicutils.sampling import make_balancer
-from topicutils.selection import forward_selection
+from topicutils.selection import SELECTION_COLUMNS, forward_selection
 from topicutils.splits import PaperSplit, Split
 from topicutils.tasks import NOT_APPROPRIATE, select_group, task
 
@@ -157,7 +158,7 @@ class ExperimentRunner:
         self._splits: dict[str, list[Split]] = {}
         self._rows: dict[str, pd.DataFrame] = {}
         self._sequences = None if sequences is None else sequences.set_axis(self.utterances.index)
-        self._searched: dict[tuple[Cell, str], tuple[StackedGridSearchCV, float]] = {}
+        self._searched: dict[tuple[Cell, str], tuple[FoldGridSearchCV, float]] = {}
         self.data_dir = data_dir  # where the sequences are read, for sequence models
         data = [int(pd.util.hash_pandas_object(self.utterances.astype({"label": str}), index=True).sum())]
         if sequences is not None:
@@ -216,18 +217,23 @@ class ExperimentRunner:
     def selection_table(self, group: str, split: int, task_name: str, features: str = "all",
                         n: int | None = None) -> pd.DataFrame:
         """Forward selection (step, feature, CV score) on the training rows of a split and
-        task, over the columns of a feature set (cached)."""
+        task, over the columns of a feature set. One search is kept per split, task and
+        feature set (cached), continued when more steps are asked for than it has."""
         n = n or self.n_select
-        columns = self.columns(features)
-
-        def compute() -> list[dict]:
+        key = dict(group=group, split=split, task=task_name, features=features)
+        path = self._cache_path("selection", key)
+        stored = json.loads(path.read_text()) if self.use_cache and path.is_file() else {"complete": False, "steps": []}
+        if len(stored["steps"]) < n and not stored["complete"]:
+            columns = self.columns(features)
             view, X, y = self.task_data(group, split, task_name, columns)
             prepared = make_preprocessor(columns, unseen=self.unseen, min_std=self.min_std).fit_transform(X.iloc[view.train])
-            return forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv,
-                                     random_state=view.seed, n_jobs=self.n_jobs).to_dict("records")
-
-        key = dict(group=group, split=split, task=task_name, features=features, n=n)
-        return pd.DataFrame(self._cached("selection", key, compute))
+            with timed("forward selection", group=group, task=task_name, steps=n - len(stored["steps"])):
+                steps = forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv, random_state=view.seed,
+                                          n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS))
+            stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
+            if self.use_cache:
+                _atomic_json(path, stored)
+        return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
 
     def ranking(self, group: str, split: int, task_name: str, features: str = "all") -> list[str]:
         """The first ``n_select`` features of the selection, in the order they were chosen."""
@@ -317,11 +323,8 @@ class ExperimentRunner:
             return search.best_estimators_, search.best_params_, float(search.best_score_)
         pipe = self.pipeline(spec, columns, balance_on, view.seed)
         folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
-        search = GridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, scoring="f1_macro", n_jobs=self.n_jobs,
-                              refit=False, error_score="raise").fit(X_train, y_train)
-        refit = cross_validate(pipe.set_params(**search.best_params_), X_train, y_train, cv=folds,
-                               return_estimator=True, n_jobs=self.n_jobs)
-        return list(refit["estimator"]), search.best_params_, float(search.best_score_)
+        search = FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
+        return search.best_estimators_, search.best_params_, float(search.best_score_)
 
     def search_sequences(self, cells: list[Cell], progress: bool = True) -> None:
         """Grid-search the sequence models of ``cells`` (every task of each), training all
@@ -336,7 +339,7 @@ class ExperimentRunner:
                 view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
                 pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name), view.seed)
                 folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
-                searches.append(StackedGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds))
+                searches.append(FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds))
                 data.append((X.iloc[view.train], y.iloc[view.train].astype(str)))
                 keys.append((cell, task_name))
         start = time.perf_counter()

@@ -1,42 +1,76 @@
-"""Grid search with cross-validation for the recurrent models, every fit at once.
+"""Grid search with cross-validation, the preprocessing fitted once per fold.
 
-The paper tunes its LSTM and GRU by grid search with 5-fold CV, each fold model stopping
-early on its validation fold, and scores the best setting's five fold models on the test
-and hold-out sets (Hadjiantonis et al., 2024, Sec. V-D). Fitted one by one, these small
-networks spend most of their time in per-batch overhead on a CPU, so
-:class:`StackedGridSearchCV` prepares every (setting, fold) fit first and trains them
-together with :func:`topicutils.recurrent.fit_together`; :func:`fit_searches` does the
-same across several searches (e.g. the five seeds of a table cell). scikit-learn's
-``GridSearchCV`` cannot do this: it fits one estimator per call, and it cannot hand the
-validation fold to ``fit`` for early stopping.
+The paper tunes every model by grid search with 5-fold CV on macro F1 and scores the best
+setting's five fold models on the test and hold-out sets (Hadjiantonis et al., 2024,
+Sec. V-D); its LSTM and GRU also stop early on their validation fold.
+scikit-learn's ``GridSearchCV`` refits the whole pipeline (per-participant scaling,
+imputation, min–max, balancing) for every setting and fold, keeps no fold model (so the
+best setting's are fitted a second time), and cannot hand the validation fold to ``fit``.
+On this data the repeated preprocessing costs more than the models themselves.
+:class:`FoldGridSearchCV` fits the preprocessing of each fold once, on the fold's training
+rows, then trains the last step for every setting on the prepared rows and keeps the
+fold models. The fits themselves are trained as cheaply as each kind of model allows
+(:func:`fit_searches`, which also pools the fits of several searches):
+
+- recurrent models, many at once as stacked networks
+  (:func:`topicutils.recurrent.fit_together`);
+- random forests once per fold and setting of the other parameters, at the grid's largest
+  ``n_estimators``: a forest of k trees is exactly the first k trees of a larger forest
+  with the same seed (scikit-learn draws the trees' seeds in sequence, which is also what
+  makes ``warm_start`` equivalent to fitting at once);
+- anything else one fit at a time, the fits of one fold together.
+
+The chosen setting and the fold models are those ``GridSearchCV`` followed by a refit on
+the same folds would give (``tests/test_search.py`` checks it).
 """
 
 from __future__ import annotations
 
+import copy
 from collections import defaultdict
 
 import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator, clone
+from sklearn.ensemble import RandomForestClassifier
 from sklearn.metrics import f1_score
 from sklearn.model_selection import ParameterGrid, check_cv
 
-from topicutils.recurrent import fit_together, to_tensor
+from topicutils.profiling import timed
+from topicutils.recurrent import RecurrentClassifier, fit_together, to_tensor
 
-#: Settings of the fits trained in one stack: members that share them waste no padding.
+#: Settings of the recurrent fits trained in one stack: members that share them waste no padding.
 STACK_BY = ("batch_size", "hidden_size")
 
 
-class StackedGridSearchCV(BaseEstimator):
-    """Grid search with CV over a pipeline whose last step is a
-    :class:`~topicutils.recurrent.RecurrentClassifier`, scored by macro F1 on the
-    validation folds, on which each fold model also stops early.
+def _fit_steps(steps, X, y):
+    """Fit the pipeline steps before the model on training rows; samplers resample them."""
+    for _, step in steps:
+        if hasattr(step, "fit_resample"):  # a sampler: training rows only
+            X, y = step.fit_resample(X, y)
+        else:
+            X = step.fit(X, y).transform(X)
+    return X, y
 
-    The pipeline's earlier steps (scaling, balancing) are fitted once per fold on the
-    fold's training rows; the grid may only name the last step's parameters
-    (``<step>__<param>``). After ``fit``: ``best_params_``, ``best_score_``,
-    ``best_index_``, ``cv_results_`` and ``best_estimators_``, the best setting's fold
-    models as fitted pipelines (what the paper scores).
+
+def _transform_steps(steps, X):
+    """Transform rows with fitted steps; samplers leave evaluation rows alone."""
+    for _, step in steps:
+        if not hasattr(step, "fit_resample"):
+            X = step.transform(X)
+    return X
+
+
+class FoldGridSearchCV(BaseEstimator):
+    """Grid search with CV over a pipeline's last step, scored by macro F1 on the
+    validation folds, with the pipeline's earlier steps (scaling, balancing) fitted once
+    per fold on the fold's training rows.
+
+    The grid may only name the last step's parameters (``<step>__<param>``). A
+    :class:`~topicutils.recurrent.RecurrentClassifier` also stops early on its validation
+    fold. After ``fit``: ``best_params_``, ``best_score_``, ``best_index_``,
+    ``cv_results_`` and ``best_estimators_``, the best setting's fold models as fitted
+    pipelines (what the paper scores).
     """
 
     def __init__(self, estimator, param_grid, cv=5, n_jobs=None, progress=False):
@@ -48,87 +82,127 @@ class StackedGridSearchCV(BaseEstimator):
 
     def prepare(self, X, y) -> list[tuple]:
         """Fit the preprocessing of every fold and return the fits to train, as
-        ``(estimator, (X, y, X_val, y_val))`` pairs."""
+        ``(estimator, (X, y, X_val, y_val))`` pairs (one data tuple shared per fold)."""
         name, final = self.estimator.steps[-1]
         self.settings_ = list(ParameterGrid(self.param_grid))
         for key in {k for s in self.settings_ for k in s}:
             if not key.startswith(f"{name}__"):
                 raise ValueError(f"grid key {key!r}: only the last step's parameters ({name}__...) can be searched")
         y = np.asarray(y)
-        self.folds_, self.fold_steps_, self.val_targets_, self._val_inputs, jobs = [], [], [], [], []
+        recurrent = isinstance(final, RecurrentClassifier)
+        self.folds_, self.fold_steps_, self._val_data, jobs = [], [], [], []
         for train, val in check_cv(self.cv, y, classifier=True).split(X, y):
             steps = [(n, clone(s)) for n, s in self.estimator.steps[:-1]]
-            X_fit, y_fit = X.iloc[train], y[train]
-            for _, step in steps:
-                if hasattr(step, "fit_resample"):  # a sampler: training rows only
-                    X_fit, y_fit = step.fit_resample(X_fit, y_fit)
-                else:
-                    X_fit = step.fit(X_fit, y_fit).transform(X_fit)
-            X_val = X.iloc[val]
-            for _, step in steps:
-                if not hasattr(step, "fit_resample"):
-                    X_val = step.transform(X_val)
-            data = (to_tensor(X_fit, final.n_steps), np.asarray(y_fit), to_tensor(X_val, final.n_steps), y[val])
+            X_fit, y_fit = _fit_steps(steps, X.iloc[train], y[train])
+            X_val = _transform_steps(steps, X.iloc[val])
+            if recurrent:
+                X_fit, X_val = to_tensor(X_fit, final.n_steps), to_tensor(X_val, final.n_steps)
+            data = (X_fit, np.asarray(y_fit), X_val, y[val])
             jobs += [(clone(final).set_params(**{k.split("__", 1)[1]: v for k, v in s.items()}), data)
                      for s in self.settings_]
             self.folds_.append((train, val))
             self.fold_steps_.append(steps)
-            self.val_targets_.append(y[val])
-            self._val_inputs.append(data[2])
+            self._val_data.append((X_val, y[val]))
         return jobs
 
-    def finish(self, fitted) -> StackedGridSearchCV:
+    def finish(self, fitted) -> FoldGridSearchCV:
         """Score the fitted fold models (in the order :meth:`prepare` gave them) and keep
         the best setting's."""
         from imblearn.pipeline import Pipeline
 
         n_settings = len(self.settings_)
         scores = np.empty((len(self.folds_), n_settings))
-        for f, val_y in enumerate(self.val_targets_):
-            X_val = self._val_inputs[f]
+        for f, (X_val, y_val) in enumerate(self._val_data):
             for s in range(n_settings):
-                scores[f, s] = f1_score(val_y, fitted[f * n_settings + s].predict(X_val), average="macro")
+                scores[f, s] = f1_score(y_val, fitted[f * n_settings + s].predict(X_val), average="macro")
         mean = scores.mean(axis=0)
         self.best_index_ = int(np.argmax(mean))  # the first of equals, as GridSearchCV
         self.best_params_, self.best_score_ = self.settings_[self.best_index_], float(mean[self.best_index_])
         self.cv_results_ = {"params": self.settings_, "mean_test_score": mean, "std_test_score": scores.std(axis=0),
-                            **{f"split{f}_test_score": scores[f] for f in range(len(self.folds_))},
-                            "mean_epochs": np.array([np.mean([fitted[f * n_settings + s].n_epochs_
-                                                              for f in range(len(self.folds_))])
-                                                     for s in range(n_settings)])}
+                            **{f"split{f}_test_score": scores[f] for f in range(len(self.folds_))}}
+        if all(hasattr(e, "n_epochs_") for e in fitted):
+            epochs = np.array([[fitted[f * n_settings + s].n_epochs_ for s in range(n_settings)]
+                               for f in range(len(self.folds_))])
+            self.cv_results_["mean_epochs"] = epochs.mean(axis=0)
         name = self.estimator.steps[-1][0]
         self.best_estimators_ = [Pipeline(steps + [(name, fitted[f * n_settings + self.best_index_])])
                                  for f, steps in enumerate(self.fold_steps_)]
-        del self._val_inputs  # tensors of the validation folds: no longer needed
+        del self._val_data  # the validation folds' rows: no longer needed
         return self
 
-    def fit(self, X, y) -> StackedGridSearchCV:
-        """Run the search on rows ``X`` (a wide ``signal@step`` table) and classes ``y``."""
+    def fit(self, X, y) -> FoldGridSearchCV:
+        """Run the search on rows ``X`` and classes ``y``."""
         return fit_searches([self], [(X, y)], n_jobs=self.n_jobs, progress=self.progress)[0]
 
 
+def fit_each(estimators, datasets, progress: bool = False):
+    """Fit each estimator on the training part of its dataset, one after the other."""
+    return [e.fit(X, y) for e, (X, y, _, _) in zip(estimators, datasets)]
+
+
+def forest_prefix(forest: RandomForestClassifier, n_trees: int) -> RandomForestClassifier:
+    """The forest of the first ``n_trees`` trees of a fitted forest: the same model as a
+    forest fitted with ``n_estimators=n_trees`` and the same seed and data."""
+    part = copy.copy(forest)
+    part.estimators_ = forest.estimators_[:n_trees]
+    part.n_estimators = n_trees
+    return part
+
+
+def fit_forests(estimators, datasets, progress: bool = False):
+    """Fit random forests that differ only in ``n_estimators`` (and share their data) by
+    fitting the largest once and cutting the others from it."""
+    largest = max(estimators, key=lambda e: e.n_estimators)
+    X, y = datasets[0][:2]
+    largest.fit(X, y)
+    return [forest_prefix(largest, e.n_estimators) for e in estimators]
+
+
+def _trainings(jobs, stack_by=STACK_BY) -> list[tuple]:
+    """Group the fits into units of training: ``(function, job indices, cost)``."""
+    groups = defaultdict(list)
+    for j, (estimator, data) in enumerate(jobs):
+        if isinstance(estimator, RecurrentClassifier):
+            X_fit, y_fit = data[:2]
+            shape = (X_fit.shape[2], len(np.unique(y_fit)))  # members of a stack share inputs and classes
+            key = (fit_together, *(estimator.get_params()[p] for p in stack_by), *shape)
+        elif isinstance(estimator, RandomForestClassifier):
+            others = {k: v for k, v in estimator.get_params().items() if k != "n_estimators"}
+            key = (fit_forests, id(data), repr(sorted(others.items())))
+        else:
+            key = (fit_each, id(data))
+        groups[key].append(j)
+
+    def cost(function, members) -> float:
+        first = jobs[members[0]][0]
+        rows = sum(len(jobs[j][1][0]) for j in members)
+        if function is fit_together:  # batches per epoch, then width
+            return rows / first.batch_size * (first.hidden_size + 8)
+        if function is fit_forests:
+            return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
+        return rows
+
+    units = [(key[0], members, cost(key[0], members)) for key, members in groups.items()]
+    return sorted(units, key=lambda unit: unit[2], reverse=True)  # longest first, so the processes end together
+
+
 def fit_searches(searches, data, n_jobs=None, progress: bool = False, stack_by=STACK_BY):
-    """Run several :class:`StackedGridSearchCV` (``data[k]`` = ``(X, y)`` of ``searches[k]``),
-    training all their fits together: one stack per distinct ``stack_by`` setting, the
-    stacks spread over ``n_jobs`` processes. Returns the searches, fitted."""
+    """Run several :class:`FoldGridSearchCV` (``data[k]`` = ``(X, y)`` of ``searches[k]``),
+    training all their fits together, the units of training spread over ``n_jobs``
+    processes. Returns the searches, fitted."""
     jobs, owners = [], []
     for k, (search, (X, y)) in enumerate(zip(searches, data)):
         prepared = search.prepare(X, y)
         jobs += prepared
         owners += [k] * len(prepared)
-    stacks = defaultdict(list)
-    for j, (estimator, (X_fit, y_fit, _, _)) in enumerate(jobs):
-        shape = (X_fit.shape[2], len(np.unique(y_fit)))  # members of a stack share inputs and classes
-        stacks[tuple(estimator.get_params()[p] for p in stack_by) + shape].append(j)
-    # longest first (most batches per epoch, then widest), so the processes end together
-    cost = {key: sum(len(jobs[j][1][0]) for j in members) / jobs[members[0]][0].batch_size * (jobs[members[0]][0].hidden_size + 8)
-            for key, members in stacks.items()}
-    order = [stacks[key] for key in sorted(stacks, key=cost.get, reverse=True)]
-    trained = Parallel(n_jobs=n_jobs)(
-        delayed(fit_together)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
-        for members in order)
+    units = _trainings(jobs, stack_by)
+    model = type(jobs[0][0]).__name__ if jobs else ""
+    with timed("grid search fits", model=model, fits=len(jobs)):
+        trained = Parallel(n_jobs=n_jobs)(
+            delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
+            for function, members, _ in units)
     fitted = [None] * len(jobs)
-    for members, estimators in zip(order, trained):
+    for (_, members, _), estimators in zip(units, trained):
         for j, estimator in zip(members, estimators):
             fitted[j] = estimator
     for k, search in enumerate(searches):

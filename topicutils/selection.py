@@ -22,6 +22,10 @@ from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
 
+#: Columns of a selection's table: the step, the feature it added, the CV score after it.
+SELECTION_COLUMNS = ["step", "feature", "score"]
+
+
 def selection_estimator(random_state: int = 0) -> Pipeline:
     """The paper's selection model, an RBF SVM, fitted on class-balanced (undersampled) rows."""
     return Pipeline([("balance", RandomUnderSampler(random_state=random_state)), ("svm", SVC(kernel="rbf"))])
@@ -38,15 +42,20 @@ def forward_selection(
     random_state: int = 0,
     n_jobs: int | None = None,
     progress: bool = False,
+    start: pd.DataFrame | None = None,  # the first steps of this same search, to continue from
 ) -> pd.DataFrame:
     """Return the features in the order a forward greedy search adds them, with the
-    cross-validated score after each step (columns ``step``, ``feature``, ``score``)."""
+    cross-validated score after each step (columns ``step``, ``feature``, ``score``).
+
+    Each step depends only on the features chosen before it, so a search continued from
+    its own first steps (``start``) gives what a search run from nothing would."""
     estimator = selection_estimator(random_state) if estimator is None else estimator
     folds = StratifiedKFold(cv, shuffle=True, random_state=random_state)
-    chosen: list[str] = []
-    scores: list[float] = []
-    candidates = list(X.columns[X.nunique() > 1])
-    for _ in tqdm(range(min(n_features, len(candidates))), desc="forward selection", disable=not progress, leave=False):
+    chosen: list[str] = [] if start is None else list(start["feature"])
+    scores: list[float] = [] if start is None else list(start["score"])
+    candidates = [c for c in X.columns[X.nunique() > 1] if c not in chosen]
+    for _ in tqdm(range(min(n_features - len(chosen), len(candidates))), desc="forward selection",
+                  disable=not progress, leave=False):
         trials = Parallel(n_jobs=n_jobs)(
             delayed(cross_val_score)(clone(estimator), X[chosen + [c]], y, cv=folds, scoring=scoring)
             for c in candidates)
@@ -54,4 +63,4 @@ def forward_selection(
         best = int(np.argmax(means))  # ties go to the earlier column, for determinism
         chosen.append(candidates.pop(best))
         scores.append(float(means[best]))
-    return pd.DataFrame({"step": np.arange(1, len(chosen) + 1), "feature": chosen, "score": scores})
+    return pd.DataFrame(dict(zip(SELECTION_COLUMNS, (np.arange(1, len(chosen) + 1), chosen, scores))))

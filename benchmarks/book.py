@@ -1,0 +1,87 @@
+"""Profile a whole build of the book from an empty cache: wall time per chapter and the
+work per kind (grid searches per model, selections, SHAP, …), with the git commit.
+
+    python benchmarks/book.py --quick          # the quick variant CI builds
+    python benchmarks/book.py                  # the full protocol (5 seeds, full grids)
+    python benchmarks/book.py --only 01_data 02_features --name try
+
+Each notebook is executed with papermill as ``make book`` does, into a scratch folder,
+with an empty experiment cache shared by the chapters (as in a fresh build) and
+``$TOPICUTILS_PROFILE`` set, so the package's :func:`topicutils.profiling.timed` spans
+are collected. ``--render`` also times the Jupyter Book build of the executed notebooks.
+Writes ``benchmarks/results/book-<quick|full>.json`` (or ``--name``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+
+
+def git_commit(root: Path) -> str:
+    """The commit of the code profiled, marked ``+dirty`` when the tree has changes."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
+    commit = git("rev-parse", "HEAD") or "unknown"
+    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def profile_book(quick: bool, n_jobs: int, only=None, render: bool = False, extra=None) -> dict:
+    """Execute the notebooks from an empty cache and return the timings."""
+    from topicutils.execute import execute_notebook, notebook_sources
+    from topicutils.paths import PROJECT_ROOT
+    from topicutils.profiling import PROFILE_ENV, read_spans, summarise
+
+    sources = [s for s in notebook_sources() if not only or s.stem in only]
+    parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
+    chapters = {}
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(scratch)
+        os.environ.update(TOPICUTILS_CACHE=str(scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
+                          **{PROFILE_ENV: str(scratch / "profile.jsonl")})
+        executed = scratch / "book" / "notebooks"
+        for source in sources:
+            start = time.perf_counter()
+            execute_notebook(source, executed / f"{source.stem}.ipynb", parameters)
+            chapters[source.stem] = round(time.perf_counter() - start, 1)
+            print(f"{source.stem}: {chapters[source.stem]} s", flush=True)
+        if render:
+            start = time.perf_counter()
+            subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
+                            "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
+            chapters["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
+        spans = read_spans(scratch / "profile.jsonl")
+    work = summarise(spans)
+    return dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
+                parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
+                python=platform.python_version(), total_seconds=round(sum(chapters.values()), 1),
+                chapters=chapters, work=work.round({"seconds": 1}).to_dict("records"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="the quick variant (QUICK=True)")
+    parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--only", nargs="*", help="notebook stems to run (default: all)")
+    parser.add_argument("--render", action="store_true", help="also time the HTML build")
+    parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
+    args = parser.parse_args()
+    report = profile_book(args.quick, args.n_jobs, args.only, args.render)
+    RESULTS.mkdir(exist_ok=True)
+    path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
+    path.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"total {report['total_seconds']} s; written {path}")
+
+
+if __name__ == "__main__":
+    main()

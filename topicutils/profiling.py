@@ -1,0 +1,54 @@
+"""Where the time of a run goes: named spans of work, logged when asked for.
+
+The book's benchmark (``benchmarks/book.py``) sets ``$TOPICUTILS_PROFILE`` to a file; every
+:func:`timed` span of any process of the run (the notebook kernels, their worker
+processes) then appends one JSON line ``{"kind": ..., "seconds": ..., ...}`` to it, and
+:func:`summarise` adds them up per kind of work. Without the variable, :func:`timed`
+costs nothing but a clock reading.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import pandas as pd
+
+#: Environment variable naming the JSON-lines file the spans are appended to.
+PROFILE_ENV = "TOPICUTILS_PROFILE"
+
+
+@contextmanager
+def timed(kind: str, **labels):
+    """Time the enclosed work as one span of ``kind`` (e.g. ``"grid search"``, with
+    ``model="RF"``), logged to ``$TOPICUTILS_PROFILE`` if it is set."""
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        path = os.environ.get(PROFILE_ENV)
+        if path:
+            line = json.dumps(dict(kind=kind, seconds=time.perf_counter() - start, pid=os.getpid(), **labels),
+                              default=str)
+            with open(path, "a") as log:  # one short line per write: appends from processes do not interleave
+                log.write(line + "\n")
+
+
+def read_spans(path: str | os.PathLike) -> pd.DataFrame:
+    """The spans logged to a profile file, one row each."""
+    lines = Path(path).read_text().splitlines() if Path(path).is_file() else []
+    return pd.DataFrame([json.loads(line) for line in lines if line.strip()])
+
+
+def summarise(spans: pd.DataFrame, by=("kind", "model")) -> pd.DataFrame:
+    """Total seconds and count of the spans per kind of work (and model, where named),
+    longest first. Spans inside worker processes overlap in wall time: the totals are
+    work, not elapsed time."""
+    if spans.empty:
+        return pd.DataFrame(columns=[*by, "seconds", "count"])
+    keys = [k for k in by if k in spans.columns]
+    table = spans.fillna({k: "" for k in keys}).groupby(keys)["seconds"].agg(["sum", "count"]).reset_index()
+    return table.rename(columns={"sum": "seconds"}).sort_values("seconds", ascending=False, ignore_index=True)
