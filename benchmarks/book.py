@@ -5,7 +5,7 @@ work per kind (grid searches per model, selections, SHAP, …), with the git com
     python benchmarks/book.py                  # the full protocol (5 seeds, full grids)
     python benchmarks/book.py --only 01_data 02_features --name try
 
-Each notebook is executed with papermill as ``make book`` does, into a scratch folder,
+Each notebook is executed with papermill as ``make book`` does, into ``book/notebooks/``,
 with an empty experiment cache shared by the chapters (as in a fresh build) and
 ``$TOPICUTILS_PROFILE`` set, so the package's :func:`topicutils.profiling.timed` spans
 are collected. ``--render`` also times the Jupyter Book build of the executed notebooks.
@@ -38,7 +38,7 @@ def git_commit(root: Path) -> str:
 
 def profile_book(quick: bool, n_jobs: int, only=None, render: bool = False, extra=None) -> dict:
     """Execute the notebooks from an empty cache and return the timings."""
-    from topicutils.execute import execute_notebook, notebook_sources
+    from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import PROFILE_ENV, read_spans, summarise
 
@@ -49,10 +49,9 @@ def profile_book(quick: bool, n_jobs: int, only=None, render: bool = False, extr
         scratch = Path(scratch)
         os.environ.update(TOPICUTILS_CACHE=str(scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(scratch / "profile.jsonl")})
-        executed = scratch / "book" / "notebooks"
         for source in sources:
             start = time.perf_counter()
-            execute_notebook(source, executed / f"{source.stem}.ipynb", parameters)
+            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters)
             chapters[source.stem] = round(time.perf_counter() - start, 1)
             print(f"{source.stem}: {chapters[source.stem]} s", flush=True)
         if render:

@@ -149,7 +149,8 @@ def test_the_cache_key_covers_every_module_the_runner_computes_with():
     loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments; "
                              "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
                             capture_output=True, text=True, check=True).stdout.split()
-    assert set(loaded) - {"paths", "profiling"} == set(experiments.COMPUTING_MODULES)  # where and how long, not what
+    # where (files, processes, a cluster) and how long, not what
+    assert set(loaded) - {"paths", "backends", "profiling"} == set(experiments.COMPUTING_MODULES)
 
 
 def test_comments_and_docstrings_do_not_change_the_cache_key():

@@ -39,6 +39,7 @@ from sklearn.metrics import confusion_matrix, f1_score
 from sklearn.model_selection import StratifiedKFold
 from tqdm.auto import tqdm
 
+from topicutils.backends import client_from_env, map_batches
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
 from topicutils.models import ModelSpec, model
@@ -146,17 +147,21 @@ class ExperimentRunner:
     sequences : DataFrame, optional
         Wide ``signal@step`` table aligned row for row with ``utterances``, for sequence
         models (default: the dataset's 4 Hz features, loaded when first needed).
+    client : distributed.Client, optional
+        A Dask cluster to compute the cells on (:mod:`topicutils.backends`); default: here
+        and in ``n_jobs`` local processes.
     """
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
                  cv: int = 5, unseen: str = "global", min_std: float | None = 1e-6, n_jobs: int | None = None,
-                 use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None):
+                 use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None, client=None):
         self.utterances = utterances.reset_index(drop=True)
         self.splitter = splitter if splitter is not None else PaperSplit()
         self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
-        self.n_jobs, self.use_cache = n_jobs, use_cache
+        self.n_jobs, self.use_cache, self.client = n_jobs, use_cache, client
         self._splits: dict[str, list[Split]] = {}
         self._rows: dict[str, pd.DataFrame] = {}
+        self._selections: dict[Path, dict] = {}
         self._sequences = None if sequences is None else sequences.set_axis(self.utterances.index)
         self._searched: dict[tuple[Cell, str], tuple[FoldGridSearchCV, float]] = {}
         self.data_dir = data_dir  # where the sequences are read, for sequence models
@@ -222,7 +227,9 @@ class ExperimentRunner:
         n = n or self.n_select
         key = dict(group=group, split=split, task=task_name, features=features)
         path = self._cache_path("selection", key)
-        stored = json.loads(path.read_text()) if self.use_cache and path.is_file() else {"complete": False, "steps": []}
+        stored = self._selections.get(path)
+        if stored is None:
+            stored = json.loads(path.read_text()) if self.use_cache and path.is_file() else {"complete": False, "steps": []}
         if len(stored["steps"]) < n and not stored["complete"]:
             columns = self.columns(features)
             view, X, y = self.task_data(group, split, task_name, columns)
@@ -233,6 +240,7 @@ class ExperimentRunner:
             stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
             if self.use_cache:
                 _atomic_json(path, stored)
+        self._selections[path] = stored  # memoised here too, also without the disk cache
         return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
 
     def ranking(self, group: str, split: int, task_name: str, features: str = "all") -> list[str]:
@@ -386,20 +394,76 @@ class ExperimentRunner:
 
     def run(self, cells: list[Cell], *, progress: bool = True) -> pd.DataFrame:
         """Run every cell (cached ones are read back) and return all results in one table.
-        The sequence models of cells not yet cached are trained first, all splits of one
-        model, group and feature set together."""
-        pending = defaultdict(list)
-        for c in cells:
-            done = all((c, t) in self._searched for t in c.tasks) or (self.use_cache and self._cache_path("cell", asdict(c)).is_file())
-            if model(c.model).inputs == "sequence" and not done:
-                pending[(c.group, c.model, c.features)].append(c)
+
+        Cells not cached yet are computed in batches (:mod:`topicutils.backends`): the
+        cells of one sequence model, group and feature set together (the fits of all their
+        splits trained at once), each classic cell on its own, after the feature
+        selections they need. With a Dask ``client`` every batch goes to the cluster;
+        otherwise the sequence batches run here (their stacks spread over ``n_jobs``
+        processes) and the classic cells over ``n_jobs`` local processes."""
+        unique = list(dict.fromkeys(cells))
+        todo = [c for c in unique if not self._done(c)]
+        sequence, classic = defaultdict(list), []
+        for c in todo:
+            if model(c.model).inputs == "sequence":
+                sequence[(c.group, c.model, c.features)].append(c)
+            else:
+                classic.append([c])
+        if progress and unique:
+            tqdm.write(f"{len(unique)} cells: {len(unique) - len(todo)} cached, {len(todo)} to compute")
         finished = {}
-        for batch in tqdm(list(pending.values()), desc="sequence models", disable=not progress or not pending):
-            self.search_sequences(batch, progress=False)
-            finished.update({c: self.run_cell(c) for c in batch})  # cached at once: a stopped run keeps the batch
-        parts = [finished[c] if c in finished else self.run_cell(c)
-                 for c in tqdm(cells, desc="experiments", disable=not progress)]
+        shipped = self
+        if self.client is None:
+            for batch in tqdm(list(sequence.values()), desc="sequence models", disable=not progress or not sequence):
+                self.search_sequences(batch, progress=False)
+                finished.update({c: self.run_cell(c) for c in batch})  # cached at once: a stopped run keeps the batch
+            remote, shipped = classic, self.worker()
+            shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
+        else:
+            remote = list(sequence.values()) + classic
+        for cell in (c for batch in classic for c in batch):
+            self._select_for(cell)  # the selections the cells share, once, before the cells spread out
+        for batch, tables in zip(remote, map_batches(_run_batch, shipped, remote, n_jobs=self.n_jobs, client=self.client,
+                                                     progress=progress, desc="cells")):
+            finished.update(zip(batch, tables))
+        parts = [finished[c] if c in finished else self.run_cell(c) for c in cells]
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+    def _done(self, cell: Cell) -> bool:
+        """Whether a cell's results can be read back without computing."""
+        fitted = all((cell, t) in self._searched for t in cell.tasks)
+        return fitted or (self.use_cache and self._cache_path("cell", asdict(cell)).is_file())
+
+    def _select_for(self, cell: Cell) -> None:
+        """Run (or read) the feature selections a cell reads: its balancing feature, its
+        ``top<k>`` set, the heuristics' ranking."""
+        spec = model(cell.model)
+        if spec.kind == "rule":
+            return
+        for task_name in (t for t in cell.tasks if t in spec.tasks):
+            self.cell_columns(cell, task_name)
+            self.balance_feature(cell, task_name)
+            if spec.kind == "heuristic":
+                self.ranking(cell.group, cell.split, task_name, cell.features)
+
+    def worker(self) -> ExperimentRunner:
+        """A copy of the runner that computes in its own process only (no parallel jobs, no
+        cluster), sharing the data and the cache."""
+        copy = object.__new__(ExperimentRunner)
+        copy.__dict__.update(self.__getstate__(), n_jobs=1)
+        return copy
+
+    def __getstate__(self) -> dict:
+        # what a worker needs: not the fitted searches of this process, nor the cluster's client
+        return {**self.__dict__, "_searched": {}, "client": None}
+
+
+def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame]:
+    """Compute a batch of cells in a worker copy of the runner; return their tables."""
+    worker = runner.worker()
+    if model(cells[0].model).inputs == "sequence":
+        worker.search_sequences(cells, progress=False)
+    return [worker.run_cell(c) for c in cells]
 
 
 class TwoStepDecision:
@@ -423,7 +487,9 @@ def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> l
 def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, n_seeds: int | None = None,
                  n_jobs: int | None = None, data_dir=None, **settings) -> ExperimentRunner:
     """The runner of the paper's protocol on a data variant (``paper`` or ``public``):
-    the paper's split over ``n_seeds`` seeds from ``seed`` (default 5; 1 when ``quick``)."""
+    the paper's split over ``n_seeds`` seeds from ``seed`` (default 5; 1 when ``quick``),
+    on the Dask cluster of ``$TOPICUTILS_SCHEDULER`` if it is set."""
+    settings.setdefault("client", client_from_env())
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     splitter = PaperSplit(n_repeats=n_seeds or (1 if quick else 5), random_state=seed)

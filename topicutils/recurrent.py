@@ -22,6 +22,8 @@ is a few lines here.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pandas as pd
 import torch
@@ -278,6 +280,42 @@ def _padded(tensors, width: int | None = None) -> torch.Tensor:
     return out
 
 
+class _EpochPlan(NamedTuple):
+    """Every mini-batch of one epoch for the members of a stack, on padded axes
+    (members, batches, rows): rows to read, loss weights, valid counts, dropout masks."""
+
+    n_batches: torch.Tensor  # (members,)
+    index: torch.Tensor  # (members, batches, rows) into the concatenated training rows
+    weight: torch.Tensor  # 1 / batch length for the batch's rows, 0 for padding
+    count: torch.Tensor  # (members, batches) rows in each batch
+    input_mask: torch.Tensor  # (members, batches, rows, inputs)
+    state_mask: torch.Tensor  # (members, batches, rows, width)
+
+
+def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: int) -> _EpochPlan:
+    """Shuffle each member's rows and draw its dropout masks (one per sequence) for a whole
+    epoch from its own generator, so that no per-batch work is left to Python loops and a
+    member's draws do not depend on the other members."""
+    n_batches = [-(-n // e.batch_size) for e, n in zip(estimators, sizes)]
+    m, most, rows = len(estimators), max(n_batches), max(e.batch_size for e in estimators)
+    index = torch.zeros(m, most, rows, dtype=torch.long)
+    weight, count = torch.zeros(m, most, rows), torch.zeros(m, most)
+    input_mask = torch.zeros(m, most, rows, n_inputs)
+    state_mask = torch.ones(m, most, rows, width)
+    for j, (e, n, offset, generator) in enumerate(zip(estimators, sizes, offsets, generators)):
+        order = torch.randperm(n, generator=generator)
+        masks = (dropout_mask((n, n_inputs), e.dropout, generator),
+                 dropout_mask((n, e.hidden_size), e.recurrent_dropout, generator))
+        batch, position = torch.arange(n) // e.batch_size, torch.arange(n) % e.batch_size
+        index[j] = offset
+        index[j, batch, position] = order + offset
+        count[j, :n_batches[j]] = torch.bincount(batch, minlength=n_batches[j]).float()
+        weight[j, batch, position] = 1 / count[j, batch]
+        input_mask[j, batch, position] = masks[0]
+        state_mask[j, batch, position, :e.hidden_size] = masks[1]
+    return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
+
+
 def fit_together(estimators, datasets, progress: bool = False):
     """Fit several :class:`RecurrentClassifier` at once, each on its own data, as one
     :class:`RecurrentStack`; return the estimators, fitted.
@@ -326,35 +364,24 @@ def fit_together(estimators, datasets, progress: bool = False):
         if not running:
             break
         stack.train()
-        orders = {k: torch.randperm(len(train_x[k]), generator=generators[k]) for k in running}
-        batches = {k: -(-len(orders[k]) // estimators[k].batch_size) for k in running}
+        plan = _epoch_plan([estimators[k] for k in running], [len(train_x[k]) for k in running],
+                           [int(offsets[k]) for k in running], [generators[k] for k in running], n_inputs, stack.width)
         train_loss = np.zeros(m)
-        for step in range(max(batches.values())):
-            active = [k for k in running if step < batches[k]]
-            rows = [orders[k][step * estimators[k].batch_size:(step + 1) * estimators[k].batch_size] + offsets[k]
-                    for k in active]
-            width = max(len(r) for r in rows)
-            index = torch.zeros(len(active), width, dtype=torch.long)
-            weight = torch.zeros(len(active), width)
-            input_mask = torch.zeros(len(active), width, n_inputs)
-            state_mask = torch.ones(len(active), width, stack.width)
-            for j, (k, r) in enumerate(zip(active, rows)):
-                e = estimators[k]
-                index[j, :len(r)], index[j, len(r):] = r, r[0]
-                weight[j, :len(r)] = 1 / len(r)
-                input_mask[j, :len(r)] = dropout_mask((len(r), n_inputs), e.dropout, generators[k])
-                state_mask[j, :len(r), :e.hidden_size] = dropout_mask((len(r), e.hidden_size), e.recurrent_dropout,
-                                                                      generators[k])
-            members = torch.tensor(active)
-            logits = stack(all_x[index], input_mask, state_mask, members=None if len(active) == m else members)
+        ids = torch.tensor(running)
+        for step in range(plan.n_batches.max().item()):
+            active = torch.nonzero(plan.n_batches > step).flatten()
+            members = ids[active]
+            index = plan.index[active, step]
+            logits = stack(all_x[index], plan.input_mask[active, step], plan.state_mask[active, step],
+                           members=None if len(members) == m else members)
             losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
-                                                 reduction="none").view(len(active), width)
-            per_member = (losses * weight).sum(dim=1)
+                                                 reduction="none").view(len(members), -1)
+            per_member = (losses * plan.weight[active, step]).sum(dim=1)
             for p in stack.parameters():
                 p.grad = None
             per_member.sum().backward()
             optimiser.step(members)
-            train_loss[active] += per_member.detach().numpy() * np.array([len(r) for r in rows])
+            train_loss[members.numpy()] += (per_member.detach() * plan.count[active, step]).numpy()
         stack.eval()
         members = torch.tensor(running)
         with torch.no_grad():
