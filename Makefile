@@ -4,7 +4,8 @@
 # Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2,
 #          FRESH=1 (forget cached experiment results first; they are keyed by data,
 #          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy),
-#          PARAMS="-p N_SEEDS 2" (more parameters for every notebook).
+#          PARAMS="-p N_SEEDS 2" (more parameters for every notebook),
+#          DASK_SCHEDULER=tcp://host:8786 (compute the experiments on a Dask cluster).
 
 PYTHON ?= python3
 VENV ?= .venv
@@ -17,6 +18,10 @@ BIN := $(abspath $(VENV))/bin
 export PATH := $(BIN):$(PATH)
 STAMP := $(VENV)/.installed
 PARAMS ?=
+DASK_SCHEDULER ?=
+ifneq ($(DASK_SCHEDULER),)
+export TOPICUTILS_SCHEDULER := $(DASK_SCHEDULER)
+endif
 EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) $(PARAMS)
 
 .PHONY: book notebooks html data test benchmark lab clean

@@ -11,7 +11,7 @@ import pytest
 
 from topicutils import results
 from topicutils.dataset import PAPER_VARIANT, load_utterances
-from topicutils.execute import execute_notebook, notebook_sources
+from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources, recorded_run
 from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS
 from topicutils.features import FEATURE_COLUMNS
 from topicutils.paths import PROJECT_ROOT
@@ -141,13 +141,39 @@ def book_cache(tmp_path_factory):
     return tmp_path_factory.mktemp("book-cache")
 
 
+def quick_book_results():
+    """Where the quick book's last run recorded its numbers, if ``make book QUICK=1`` ran
+    every notebook from the current sources (so CI executes each notebook once); else None."""
+    run = recorded_run()
+    if run is None or {k: v for k, v in run["parameters"].items() if k != "N_JOBS"} != {"QUICK": True}:
+        return None
+    return run["results"]
+
+
 @pytest.mark.notebooks
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
 def test_notebook_runs_quick_and_records_its_numbers(source, tmp_path, real_data, book_cache, monkeypatch):
-    monkeypatch.setenv("TOPICUTILS_CACHE", str(book_cache))
-    execute_notebook(source, tmp_path / f"{source.stem}.ipynb", {"QUICK": True, "N_JOBS": 2})
     assert source.stem in CHECKS, f"no check of what {source.stem} records"
+    executed = quick_book_results()
+    if executed is not None:  # the quick book ran these very sources: check what it recorded
+        monkeypatch.setenv("TOPICUTILS_RESULTS", executed)
+        assert (EXECUTED_DIR / f"{source.stem}.ipynb").is_file()
+    else:
+        monkeypatch.setenv("TOPICUTILS_CACHE", str(book_cache))
+        execute_notebook(source, tmp_path / f"{source.stem}.ipynb", {"QUICK": True, "N_JOBS": 2})
     CHECKS[source.stem](results.read(source.stem), real_data)
+
+
+def test_a_run_record_is_trusted_only_for_the_sources_it_ran(tmp_path, monkeypatch):
+    from topicutils import execute
+
+    monkeypatch.setattr(execute, "execute_notebook", lambda source, output, parameters, progress: output.touch())
+    assert execute.main(["--quick", "--output-dir", str(tmp_path)]) == 0
+    assert execute.recorded_run(tmp_path)["parameters"] == {"QUICK": True}
+    monkeypatch.setattr(execute, "source_fingerprint", lambda: "changed")
+    assert execute.recorded_run(tmp_path) is None
+    assert execute.main(["01_data", "--output-dir", str(tmp_path)]) == 0  # not every notebook: no record
+    assert execute.recorded_run(tmp_path) is None
 
 
 def test_every_notebook_is_a_chapter_of_the_book():

@@ -7,9 +7,9 @@ import pytest
 import torch
 from sklearn.base import clone
 
-from topicutils.recurrent import (RecurrentClassifier, RecurrentStack, SequenceScaler, VariationalRecurrent, _MaskedAdam,
-                                  fit_together, sequence_column,
-                                  to_tensor, wide_sequences)
+from topicutils.recurrent import (RecurrentClassifier, RecurrentStack, SequenceScaler, VariationalRecurrent,
+                                  sequence_column, to_tensor, wide_sequences)
+from topicutils.stacked import _MaskedAdam, fit_together
 
 
 def _planted(n=400, steps=17, signals=3, seed=0):

@@ -99,7 +99,7 @@ def test_the_runner_trains_every_split_of_a_sequence_model_at_once(monkeypatch):
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
 
 
-@pytest.mark.parametrize("name", ["DT", "RF", "SVM", "MLP"])
+@pytest.mark.parametrize("name", ["DT", "RF", "SVM"])
 def test_classic_models_come_out_as_gridsearchcv_and_a_refit_give_them(name):
     runner = _runner()
     cell = Cell("all", 0, name)
@@ -109,7 +109,7 @@ def test_classic_models_come_out_as_gridsearchcv_and_a_refit_give_them(name):
     pipe = runner.pipeline(model(name), columns, runner.balance_feature(cell, "three_class"), view.seed)
     grid = {"DT": {"model__max_depth": [2, 5, None], "model__min_samples_split": [2, 20]},
             "RF": {"model__n_estimators": [5, 20, 10], "model__max_depth": [3, None]},
-            "SVM": {"model__C": [0.1, 10]}, "MLP": {"model__hidden_layer_sizes": [(4,), (16,)]}}[name]
+            "SVM": {"model__C": [0.1, 10]}}[name]
     folds = StratifiedKFold(3, shuffle=True, random_state=view.seed)
     ours = FoldGridSearchCV(pipe, grid, cv=folds, n_jobs=2).fit(X, y)
     theirs = GridSearchCV(pipe, grid, cv=folds, scoring="f1_macro", refit=False).fit(X, y)

@@ -60,3 +60,19 @@ def test_the_runner_keeps_one_search_per_split_and_extends_it(monkeypatch):
     fresh = ExperimentRunner(synthetic_utterances(), PaperSplit(n_repeats=1, min_holdout_per_class=3), cv=3, n_jobs=1,
                              use_cache=False)
     pd.testing.assert_frame_equal(fresh.selection_table("all", 0, "step1", n=4), longer)
+
+
+def test_candidates_score_as_cross_val_score_of_an_undersampler_and_the_svm():
+    from imblearn.pipeline import Pipeline
+    from imblearn.under_sampling import RandomUnderSampler
+    from sklearn.model_selection import StratifiedKFold, cross_val_score
+    from sklearn.svm import SVC
+
+    from topicutils.selection import balanced_folds, cv_score
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(200, 3))
+    y = np.where(X[:, 0] + rng.normal(size=200) > 0.8, "rare", "common")
+    pipeline = Pipeline([("balance", RandomUnderSampler(random_state=7)), ("svm", SVC(kernel="rbf"))])
+    expected = cross_val_score(pipeline, X, y, cv=StratifiedKFold(5, shuffle=True, random_state=7), scoring="f1_macro")
+    assert cv_score(SVC(kernel="rbf"), X, y, balanced_folds(y, 5, random_state=7)) == expected.mean()

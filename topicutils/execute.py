@@ -3,13 +3,18 @@
 ``python -m topicutils.execute --quick`` executes every ``notebooks/NN_*.py`` with
 ``QUICK=True`` into ``book/notebooks/`` (where the book's table of contents finds them).
 Every run is a fresh one: nothing is reused from an earlier execution, so a change to
-``topicutils`` always shows in the book.
+``topicutils`` always shows in the book. A run of every notebook leaves a record
+(``book/notebooks/run.json``: parameters, a fingerprint of the sources, where the results
+went), with which the notebook tests check that run instead of executing the notebooks
+again (:func:`recorded_run`).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import hashlib
+import json
 import os
 import sys
 import tempfile
@@ -19,12 +24,35 @@ from typing import Any
 import jupytext
 import papermill
 
-from topicutils.paths import CACHE_ENV, DATA_ENV, PROJECT_ROOT, RESULTS_ENV
+from topicutils.paths import CACHE_ENV, DATA_ENV, PROJECT_ROOT, RESULTS_ENV, results_dir
 
 NOTEBOOK_DIR = PROJECT_ROOT / "notebooks"
 #: Where the executed notebooks go for the book.
 EXECUTED_DIR = PROJECT_ROOT / "book" / "notebooks"
 KERNEL = "python3"
+#: Written beside the executed notebooks once all of them ran: what ran, how, on what.
+RUN_RECORD = "run.json"
+
+
+def source_fingerprint() -> str:
+    """Hash of everything an execution depends on: the package's and the notebooks' code,
+    and the dataset folder used."""
+    digest = hashlib.sha256(os.environ.get(DATA_ENV, "").encode())
+    for path in sorted([*(PROJECT_ROOT / "topicutils").rglob("*.py"), *NOTEBOOK_DIR.glob("*.py")]):
+        digest.update(path.relative_to(PROJECT_ROOT).as_posix().encode() + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def recorded_run(directory: Path = EXECUTED_DIR) -> dict | None:
+    """The record of the last run of every notebook into ``directory`` if it was made from
+    the current sources and data (see :func:`source_fingerprint`), else None."""
+    path = directory / RUN_RECORD
+    if not path.is_file():
+        return None
+    run = json.loads(path.read_text())
+    if run.get("fingerprint") != source_fingerprint() or run.get("notebooks") != [s.stem for s in notebook_sources()]:
+        return None
+    return run
 
 
 def notebook_sources(directory: Path = NOTEBOOK_DIR) -> list[Path]:
@@ -79,9 +107,13 @@ def main(argv: list[str] | None = None) -> int:
             parameters[name] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
             parameters[name] = value
+    record = args.output_dir / RUN_RECORD
+    record.unlink(missing_ok=True)  # a run that stops half-way leaves no record
     for source in sources:
         print(f"executing {source.name} with {parameters}", flush=True)
         execute_notebook(source, args.output_dir / f"{source.stem}.ipynb", parameters, progress=True)
+    record.write_text(json.dumps(dict(parameters=parameters, fingerprint=source_fingerprint(), results=str(results_dir()),
+                                      notebooks=[s.stem for s in sources]), indent=2))
     return 0
 
 

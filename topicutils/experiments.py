@@ -10,8 +10,8 @@ training rows only), tunes it by grid search with 5-fold stratified CV on macro 
 scores each of the best setting's five fold models on every evaluation set, as the paper
 does (Hadjiantonis et al., 2024, Sec. V-D). The searches run on
 :class:`topicutils.search.FoldGridSearchCV`, which fits the preprocessing once per fold
-and keeps the fold models; the sequence models' fits (each stopped early on its
-validation fold, as in the paper) are trained together, and :meth:`ExperimentRunner.run`
+and keeps the fold models; the torch networks' fits (LSTM, GRU and MLP, each stopped
+early on its validation fold, as in the paper) are trained together, and :meth:`ExperimentRunner.run`
 hands it the cells of every split at once. Baselines go through the same path
 (:class:`topicutils.models.ModelSpec` says how each is scored).
 
@@ -82,8 +82,8 @@ def _fingerprint(*parts) -> str:
 
 #: Modules whose code decides what a cell computes (presentation modules are left out, so
 #: that a change to a plot or a table does not throw the computed cells away).
-COMPUTING_MODULES = ("baselines", "dataset", "experiments", "features", "models", "preprocessing", "recurrent",
-                     "sampling", "search", "selection", "sequences", "splits", "tasks")
+COMPUTING_MODULES = ("baselines", "dataset", "experiments", "features", "mlp", "models", "preprocessing", "recurrent",
+                     "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
 
 
 def _code(source: str) -> str:
@@ -322,11 +322,11 @@ class ExperimentRunner:
             fitted = [self.pipeline(spec, columns, balance_on, view.seed).set_params(model__feature=f).fit(X_train, y_train)
                       for f in ranking[:3]]
             return fitted, {"features": ranking[:3]}, np.nan
-        if spec.inputs == "sequence":
+        if spec.stacked:
             key = (cell, task_name)
             if key not in self._searched:
                 key = (replace(cell, tasks=(task_name,)), task_name)
-                self.search_sequences([key[0]], progress=False)
+                self.search_stacked([key[0]], progress=False)
             search = self._searched[key][0]
             return search.best_estimators_, search.best_params_, float(search.best_score_)
         pipe = self.pipeline(spec, columns, balance_on, view.seed)
@@ -334,8 +334,8 @@ class ExperimentRunner:
         search = FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
         return search.best_estimators_, search.best_params_, float(search.best_score_)
 
-    def search_sequences(self, cells: list[Cell], progress: bool = True) -> None:
-        """Grid-search the sequence models of ``cells`` (every task of each), training all
+    def search_stacked(self, cells: list[Cell], progress: bool = True) -> None:
+        """Grid-search the torch networks (LSTM, GRU, MLP) of ``cells`` (every task of each), training all
         their fits together (:func:`topicutils.search.fit_searches`); :meth:`members`
         then reads the results. The fits of all cells with one model, group and feature
         set share stacks, so passing the cells of every seed at once is fastest."""
@@ -396,17 +396,18 @@ class ExperimentRunner:
         """Run every cell (cached ones are read back) and return all results in one table.
 
         Cells not cached yet are computed in batches (:mod:`topicutils.backends`): the
-        cells of one sequence model, group and feature set together (the fits of all their
-        splits trained at once), each classic cell on its own, after the feature
-        selections they need. With a Dask ``client`` every batch goes to the cluster;
-        otherwise the sequence batches run here (their stacks spread over ``n_jobs``
-        processes) and the classic cells over ``n_jobs`` local processes."""
+        cells of one torch network (LSTM, GRU, MLP), group and feature set together (the
+        fits of all their splits trained at once as stacked networks), each other cell on
+        its own, after the feature selections they need. With a Dask ``client`` every
+        batch goes to the cluster; otherwise the stacked batches run here (their stacks
+        spread over ``n_jobs`` processes) and the other cells over ``n_jobs`` local
+        processes."""
         unique = list(dict.fromkeys(cells))
         todo = [c for c in unique if not self._done(c)]
-        sequence, classic = defaultdict(list), []
+        stacked, classic = defaultdict(list), []
         for c in todo:
-            if model(c.model).inputs == "sequence":
-                sequence[(c.group, c.model, c.features)].append(c)
+            if model(c.model).stacked:
+                stacked[(c.group, c.model, c.features)].append(c)
             else:
                 classic.append([c])
         if progress and unique:
@@ -414,13 +415,13 @@ class ExperimentRunner:
         finished = {}
         shipped = self
         if self.client is None:
-            for batch in tqdm(list(sequence.values()), desc="sequence models", disable=not progress or not sequence):
-                self.search_sequences(batch, progress=False)
+            for batch in tqdm(list(stacked.values()), desc="stacked networks", disable=not progress or not stacked):
+                self.search_stacked(batch, progress=False)
                 finished.update({c: self.run_cell(c) for c in batch})  # cached at once: a stopped run keeps the batch
             remote, shipped = classic, self.worker()
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
-            remote = list(sequence.values()) + classic
+            remote = list(stacked.values()) + classic
         for cell in (c for batch in classic for c in batch):
             self._select_for(cell)  # the selections the cells share, once, before the cells spread out
         for batch, tables in zip(remote, map_batches(_run_batch, shipped, remote, n_jobs=self.n_jobs, client=self.client,
@@ -461,8 +462,8 @@ class ExperimentRunner:
 def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame]:
     """Compute a batch of cells in a worker copy of the runner; return their tables."""
     worker = runner.worker()
-    if model(cells[0].model).inputs == "sequence":
-        worker.search_sequences(cells, progress=False)
+    if model(cells[0].model).stacked:
+        worker.search_stacked(cells, progress=False)
     return [worker.run_cell(c) for c in cells]
 
 

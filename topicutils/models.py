@@ -11,11 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.neural_network import MLPClassifier
 from sklearn.svm import SVC
 from sklearn.tree import DecisionTreeClassifier
 
 from topicutils.baselines import SpeechPauseHeuristic, ThresholdHeuristic
+from topicutils.mlp import StackableMLPClassifier
 from topicutils.recurrent import RecurrentClassifier
 
 
@@ -35,6 +35,7 @@ class ModelSpec:
     kind: str = "learned"
     tasks: tuple[str, ...] = ("three_class", "step1", "step2")
     inputs: str = "aggregated"  # or "sequence": the 4 Hz features, as a wide signal@step table
+    stacked: bool = False  # a torch network: the fits of every split of a table cell are trained together
 
     def param_grid(self, quick: bool) -> dict:
         """The grid to search, with the pipeline's ``model__`` prefix."""
@@ -55,23 +56,21 @@ MODELS = {
         grid={"C": [0.1, 1, 10, 100], "gamma": ["scale", 0.01, 0.1, 1]},
         quick_grid={"C": [1, 10]}),
     "MLP": ModelSpec(
-        # sklearn's MLP: ReLU hidden layers, softmax output with cross-entropy, Adam;
-        # early stopping on a 10 % validation split of each training fold
-        "MLP", lambda seed: MLPClassifier(activation="relu", solver="adam", early_stopping=True,
-                                          validation_fraction=0.1, n_iter_no_change=10, max_iter=300,
-                                          random_state=seed),
+        # scikit-learn's MLP network (ReLU, softmax, cross-entropy, Adam, L2 1e-4) in torch,
+        # stopped early on each CV fold's validation rows as the paper says (topicutils.mlp)
+        "MLP", lambda seed: StackableMLPClassifier(random_state=seed),
         grid={"hidden_layer_sizes": [(16,), (64,), (128,), (64, 32)], "batch_size": [8, 16, 32]},
-        quick_grid={"hidden_layer_sizes": [(32,)], "batch_size": [32]}),
+        quick_grid={"hidden_layer_sizes": [(32,)], "batch_size": [32]}, stacked=True),
     "LSTM": ModelSpec(
         "LSTM", lambda seed: RecurrentClassifier(cell="lstm", random_state=seed),
         grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
-        inputs="sequence"),
+        inputs="sequence", stacked=True),
     "GRU": ModelSpec(
         "GRU", lambda seed: RecurrentClassifier(cell="gru", random_state=seed),
         grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
-        inputs="sequence"),
+        inputs="sequence", stacked=True),
     "heuristic": ModelSpec("heuristic", lambda seed: ThresholdHeuristic(), kind="heuristic"),
     "SPB": ModelSpec("SPB", lambda seed: SpeechPauseHeuristic(), kind="rule", tasks=("step1",)),
 }

@@ -22,17 +22,15 @@ is a few lines here.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import pandas as pd
 import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.metrics import f1_score
 from sklearn.model_selection import train_test_split
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
-from tqdm.auto import tqdm
+
+from topicutils.stacked import dropout_mask, fit_together
 
 
 def sequence_column(signal: str, step: int) -> str:
@@ -149,13 +147,6 @@ class RecurrentStack(nn.Module):
         return one
 
 
-def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
-    """Inverted-dropout mask: 0 with probability ``rate``, else 1 / (1 − rate)."""
-    if rate == 0:
-        return torch.ones(shape)
-    return torch.bernoulli(torch.full(shape, 1 - rate), generator=generator) / (1 - rate)
-
-
 class VariationalRecurrent(nn.Module):
     """One LSTM or GRU layer unrolled over the steps, with per-sequence dropout masks on
     the inputs and on the recurrent state (in training mode), and a dense output layer on
@@ -239,180 +230,31 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
             return torch.softmax(self.module_(to_tensor(X, self.n_steps)), dim=1).numpy()
 
     def predict(self, X) -> np.ndarray:
-        return self.classes_[self.predict_proba(X).argmax(axis=1)]
+        """The most probable class of each row."""
+        probabilities = self.predict_proba(X)  # first: it says so if the model is not fitted
+        return self.classes_[probabilities.argmax(axis=1)]
 
+    # -- how topicutils.stacked.fit_together trains it ---------------------------------
+    #: Settings of the fits trained in one stack: members that share them waste no padding.
+    stack_by = ("batch_size", "hidden_size")
 
-class _MaskedAdam:
-    """Adam (as :class:`torch.optim.Adam` without weight decay) on parameters stacked on a
-    leading model axis, stepping only the members given: each member has its own step
-    count and learning rate, and a member that sits a step out is left exactly as it was
-    (a plain optimiser would still move it by its momentum)."""
+    def _stack_key(self):
+        """cell and n_steps"""
+        return self.cell, self.n_steps
 
-    def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
-        self.params = list(params)
-        self.learning_rates, self.betas, self.eps = learning_rates, betas, eps
-        self.steps = torch.zeros(len(learning_rates))
-        self.first = [torch.zeros_like(p) for p in self.params]
-        self.second = [torch.zeros_like(p) for p in self.params]
+    def _inputs(self, X) -> torch.Tensor:
+        return to_tensor(X, self.n_steps)
 
-    @torch.no_grad()
-    def step(self, members: torch.Tensor) -> None:
-        beta1, beta2 = self.betas
-        self.steps[members] += 1
-        steps = self.steps[members]
-        step_size = self.learning_rates[members] / (1 - beta1 ** steps)
-        root_correction = (1 - beta2 ** steps).sqrt()
-        for p, first, second in zip(self.params, self.first, self.second):
-            shape = (-1,) + (1,) * (p.dim() - 1)
-            grad = p.grad[members]
-            m = first[members].lerp_(grad, 1 - beta1)
-            v = second[members].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-            first[members], second[members] = m, v
-            p[members] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
+    def _dropout(self) -> tuple[float, float, int]:
+        return self.dropout, self.recurrent_dropout, self.hidden_size
 
+    @staticmethod
+    def _new_stack(estimators, n_inputs: int, n_classes: int, generators) -> RecurrentStack:
+        return RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, estimators[0].cell, generators)
 
-def _padded(tensors, width: int | None = None) -> torch.Tensor:
-    """Stack tensors of different lengths on a new first axis, zero-padded to the longest."""
-    width = width or max(len(t) for t in tensors)
-    out = tensors[0].new_zeros((len(tensors), width) + tuple(tensors[0].shape[1:]))
-    for k, t in enumerate(tensors):
-        out[k, :len(t)] = t
-    return out
-
-
-class _EpochPlan(NamedTuple):
-    """Every mini-batch of one epoch for the members of a stack, on padded axes
-    (members, batches, rows): rows to read, loss weights, valid counts, dropout masks."""
-
-    n_batches: torch.Tensor  # (members,)
-    index: torch.Tensor  # (members, batches, rows) into the concatenated training rows
-    weight: torch.Tensor  # 1 / batch length for the batch's rows, 0 for padding
-    count: torch.Tensor  # (members, batches) rows in each batch
-    input_mask: torch.Tensor  # (members, batches, rows, inputs)
-    state_mask: torch.Tensor  # (members, batches, rows, width)
-
-
-def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: int) -> _EpochPlan:
-    """Shuffle each member's rows and draw its dropout masks (one per sequence) for a whole
-    epoch from its own generator, so that no per-batch work is left to Python loops and a
-    member's draws do not depend on the other members."""
-    n_batches = [-(-n // e.batch_size) for e, n in zip(estimators, sizes)]
-    m, most, rows = len(estimators), max(n_batches), max(e.batch_size for e in estimators)
-    index = torch.zeros(m, most, rows, dtype=torch.long)
-    weight, count = torch.zeros(m, most, rows), torch.zeros(m, most)
-    input_mask = torch.zeros(m, most, rows, n_inputs)
-    state_mask = torch.ones(m, most, rows, width)
-    for j, (e, n, offset, generator) in enumerate(zip(estimators, sizes, offsets, generators)):
-        order = torch.randperm(n, generator=generator)
-        masks = (dropout_mask((n, n_inputs), e.dropout, generator),
-                 dropout_mask((n, e.hidden_size), e.recurrent_dropout, generator))
-        batch, position = torch.arange(n) // e.batch_size, torch.arange(n) % e.batch_size
-        index[j] = offset
-        index[j, batch, position] = order + offset
-        count[j, :n_batches[j]] = torch.bincount(batch, minlength=n_batches[j]).float()
-        weight[j, batch, position] = 1 / count[j, batch]
-        input_mask[j, batch, position] = masks[0]
-        state_mask[j, batch, position, :e.hidden_size] = masks[1]
-    return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
-
-
-def fit_together(estimators, datasets, progress: bool = False):
-    """Fit several :class:`RecurrentClassifier` at once, each on its own data, as one
-    :class:`RecurrentStack`; return the estimators, fitted.
-
-    ``datasets[k]`` is ``(X, y, X_val, y_val)`` for ``estimators[k]``. Each member keeps
-    its own settings (hidden and batch size, dropout, learning rate, epochs, patience,
-    seed), batches, dropout masks and early stopping on its validation rows, so a member
-    learns as it would alone (up to floating-point rounding); stacking only saves the
-    per-batch overhead that dominates such small networks on a CPU. All must share
-    ``cell``, ``n_steps``, the number of classes and the inputs.
-    """
-    if len({(e.cell, e.n_steps) for e in estimators}) != 1:
-        raise ValueError("estimators fitted together must share cell and n_steps")
-    first = estimators[0]
-    torch.set_num_threads(first.threads)
-    generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
-    train_x, train_y, val_x, val_y = [], [], [], []
-    for e, (X, y, X_val, y_val) in zip(estimators, datasets):
-        e.classes_, codes = np.unique(np.asarray(y), return_inverse=True)
-        unknown = set(np.asarray(y_val)) - set(e.classes_)
-        if unknown:
-            raise ValueError(f"validation rows have classes {sorted(unknown)} that the training rows lack")
-        train_x.append(to_tensor(X, e.n_steps))
-        train_y.append(torch.as_tensor(codes, dtype=torch.long))
-        val_x.append(to_tensor(X_val, e.n_steps))
-        val_y.append(torch.as_tensor(np.searchsorted(e.classes_, np.asarray(y_val)), dtype=torch.long))
-    n_classes = {len(e.classes_) for e in estimators}
-    if len(n_classes) != 1 or len({x.shape[2] for x in train_x + val_x}) != 1:
-        raise ValueError("estimators fitted together must see the same number of classes and of inputs")
-    n_classes, n_inputs = n_classes.pop(), train_x[0].shape[2]
-    stack = RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, first.cell, generators)
-    optimiser = _MaskedAdam(stack.parameters(), torch.tensor([float(e.learning_rate) for e in estimators]))
-
-    offsets = np.cumsum([0] + [len(x) for x in train_x])
-    all_x, all_y = torch.cat(train_x), torch.cat(train_y)
-    val_lengths = torch.tensor([len(x) for x in val_x])
-    val_x, val_y = _padded(val_x), _padded(val_y)
-    val_weight = (torch.arange(val_x.shape[1])[None] < val_lengths[:, None]).float() / val_lengths[:, None]
-
-    m = len(estimators)
-    best_loss, waited, stopped = np.full(m, np.inf), np.zeros(m, int), np.zeros(m, bool)
-    best = [p.detach().clone() for p in stack.parameters()]
-    histories = [[] for _ in estimators]
-    for epoch in tqdm(range(max(e.max_epochs for e in estimators)), desc="epochs", disable=not progress, leave=False):
-        running = [k for k, e in enumerate(estimators) if not stopped[k] and epoch < e.max_epochs]
-        if not running:
-            break
-        stack.train()
-        plan = _epoch_plan([estimators[k] for k in running], [len(train_x[k]) for k in running],
-                           [int(offsets[k]) for k in running], [generators[k] for k in running], n_inputs, stack.width)
-        train_loss = np.zeros(m)
-        ids = torch.tensor(running)
-        for step in range(plan.n_batches.max().item()):
-            active = torch.nonzero(plan.n_batches > step).flatten()
-            members = ids[active]
-            index = plan.index[active, step]
-            logits = stack(all_x[index], plan.input_mask[active, step], plan.state_mask[active, step],
-                           members=None if len(members) == m else members)
-            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
-                                                 reduction="none").view(len(members), -1)
-            per_member = (losses * plan.weight[active, step]).sum(dim=1)
-            for p in stack.parameters():
-                p.grad = None
-            per_member.sum().backward()
-            optimiser.step(members)
-            train_loss[members.numpy()] += (per_member.detach() * plan.count[active, step]).numpy()
-        stack.eval()
-        members = torch.tensor(running)
-        with torch.no_grad():
-            logits = stack(val_x[members], members=members)
-            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), val_y[members].reshape(-1),
-                                                 reduction="none").view(len(running), -1)
-            val_loss = (losses * val_weight[members]).sum(dim=1).numpy()
-        improved = np.zeros(m, bool)
-        for j, k in enumerate(running):
-            n_val = int(val_lengths[k])
-            f1 = f1_score(val_y[k, :n_val].numpy(), logits[j, :n_val].argmax(1).numpy(), average="macro")
-            histories[k].append(dict(epoch=epoch + 1, train_loss=train_loss[k] / len(train_x[k]),
-                                     val_loss=float(val_loss[j]), val_f1=f1))
-            if val_loss[j] < best_loss[k] - 1e-6:
-                best_loss[k], waited[k], improved[k] = val_loss[j], 0, True
-            else:
-                waited[k] += 1
-                stopped[k] = waited[k] >= estimators[k].patience
-        if improved.any():
-            keep = torch.from_numpy(improved)
-            with torch.no_grad():
-                for saved, p in zip(best, stack.parameters()):
-                    saved[keep] = p[keep]
-    with torch.no_grad():
-        for saved, p in zip(best, stack.parameters()):
-            p.copy_(saved)
-    for k, e in enumerate(estimators):
-        e.module_ = VariationalRecurrent(n_inputs, e.hidden_size, n_classes, e.cell, e.dropout, e.recurrent_dropout,
-                                         stack=stack.member(k)).eval()
-        e.history_, e.n_epochs_ = histories[k], len(histories[k])
-    return estimators
+    def _keep(self, member: RecurrentStack, n_inputs: int, n_classes: int) -> None:
+        self.module_ = VariationalRecurrent(n_inputs, self.hidden_size, n_classes, self.cell, self.dropout,
+                                            self.recurrent_dropout, stack=member).eval()
 
 
 class SequenceScaler(BaseEstimator):

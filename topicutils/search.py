@@ -12,8 +12,8 @@ rows, then trains the last step for every setting on the prepared rows and keeps
 fold models. The fits themselves are trained as cheaply as each kind of model allows
 (:func:`fit_searches`, which also pools the fits of several searches):
 
-- recurrent models, many at once as stacked networks
-  (:func:`topicutils.recurrent.fit_together`);
+- the torch networks (LSTM, GRU, MLP), many at once as stacked networks
+  (:func:`topicutils.stacked.fit_together`), each stopped early on its validation fold;
 - random forests once per fold and setting of the other parameters, at the grid's largest
   ``n_estimators``: a forest of k trees is exactly the first k trees of a larger forest
   with the same seed (scikit-learn draws the trees' seeds in sequence, which is also what
@@ -37,10 +37,7 @@ from sklearn.metrics import f1_score
 from sklearn.model_selection import ParameterGrid, check_cv
 
 from topicutils.profiling import timed
-from topicutils.recurrent import RecurrentClassifier, fit_together, to_tensor
-
-#: Settings of the recurrent fits trained in one stack: members that share them waste no padding.
-STACK_BY = ("batch_size", "hidden_size")
+from topicutils.stacked import fit_together
 
 
 def _fit_steps(steps, X, y):
@@ -66,9 +63,9 @@ class FoldGridSearchCV(BaseEstimator):
     validation folds, with the pipeline's earlier steps (scaling, balancing) fitted once
     per fold on the fold's training rows.
 
-    The grid may only name the last step's parameters (``<step>__<param>``). A
-    :class:`~topicutils.recurrent.RecurrentClassifier` also stops early on its validation
-    fold. After ``fit``: ``best_params_``, ``best_score_``, ``best_index_``,
+    The grid may only name the last step's parameters (``<step>__<param>``). A model
+    trained in stacks (it has ``_new_stack``: the LSTM, GRU and MLP) also stops early on its
+    validation fold. After ``fit``: ``best_params_``, ``best_score_``, ``best_index_``,
     ``cv_results_`` and ``best_estimators_``, the best setting's fold models as fitted
     pipelines (what the paper scores).
     """
@@ -89,14 +86,14 @@ class FoldGridSearchCV(BaseEstimator):
             if not key.startswith(f"{name}__"):
                 raise ValueError(f"grid key {key!r}: only the last step's parameters ({name}__...) can be searched")
         y = np.asarray(y)
-        recurrent = isinstance(final, RecurrentClassifier)
+        stackable = hasattr(final, "_new_stack")
         self.folds_, self.fold_steps_, self._val_data, jobs = [], [], [], []
         for train, val in check_cv(self.cv, y, classifier=True).split(X, y):
             steps = [(n, clone(s)) for n, s in self.estimator.steps[:-1]]
             X_fit, y_fit = _fit_steps(steps, X.iloc[train], y[train])
             X_val = _transform_steps(steps, X.iloc[val])
-            if recurrent:
-                X_fit, X_val = to_tensor(X_fit, final.n_steps), to_tensor(X_val, final.n_steps)
+            if stackable:  # as tensors once per fold, not once per fit
+                X_fit, X_val = final._inputs(X_fit), final._inputs(X_val)
             data = (X_fit, np.asarray(y_fit), X_val, y[val])
             jobs += [(clone(final).set_params(**{k.split("__", 1)[1]: v for k, v in s.items()}), data)
                      for s in self.settings_]
@@ -158,14 +155,15 @@ def fit_forests(estimators, datasets, progress: bool = False):
     return [forest_prefix(largest, e.n_estimators) for e in estimators]
 
 
-def _trainings(jobs, stack_by=STACK_BY) -> list[tuple]:
+def _trainings(jobs) -> list[tuple]:
     """Group the fits into units of training: ``(function, job indices, cost)``."""
     groups = defaultdict(list)
     for j, (estimator, data) in enumerate(jobs):
-        if isinstance(estimator, RecurrentClassifier):
+        if hasattr(estimator, "_new_stack"):
             X_fit, y_fit = data[:2]
-            shape = (X_fit.shape[2], len(np.unique(y_fit)))  # members of a stack share inputs and classes
-            key = (fit_together, *(estimator.get_params()[p] for p in stack_by), *shape)
+            shape = (X_fit.shape[-1], len(np.unique(y_fit)))  # members of a stack share inputs and classes
+            settings = (repr(estimator.get_params()[p]) for p in estimator.stack_by)
+            key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, *shape)
         elif isinstance(estimator, RandomForestClassifier):
             others = {k: v for k, v in estimator.get_params().items() if k != "n_estimators"}
             key = (fit_forests, id(data), repr(sorted(others.items())))
@@ -177,7 +175,7 @@ def _trainings(jobs, stack_by=STACK_BY) -> list[tuple]:
         first = jobs[members[0]][0]
         rows = sum(len(jobs[j][1][0]) for j in members)
         if function is fit_together:  # batches per epoch, then width
-            return rows / first.batch_size * (first.hidden_size + 8)
+            return rows / first.batch_size * (getattr(first, "hidden_size", 0) + 8)
         if function is fit_forests:
             return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
         return rows
@@ -186,7 +184,7 @@ def _trainings(jobs, stack_by=STACK_BY) -> list[tuple]:
     return sorted(units, key=lambda unit: unit[2], reverse=True)  # longest first, so the processes end together
 
 
-def fit_searches(searches, data, n_jobs=None, progress: bool = False, stack_by=STACK_BY):
+def fit_searches(searches, data, n_jobs=None, progress: bool = False):
     """Run several :class:`FoldGridSearchCV` (``data[k]`` = ``(X, y)`` of ``searches[k]``),
     training all their fits together, the units of training spread over ``n_jobs``
     processes. Returns the searches, fitted."""
@@ -195,7 +193,7 @@ def fit_searches(searches, data, n_jobs=None, progress: bool = False, stack_by=S
         prepared = search.prepare(X, y)
         jobs += prepared
         owners += [k] * len(prepared)
-    units = _trainings(jobs, stack_by)
+    units = _trainings(jobs)
     model = type(jobs[0][0]).__name__ if jobs else ""
     with timed("grid search fits", model=model, fits=len(jobs)):
         trained = Parallel(n_jobs=n_jobs)(

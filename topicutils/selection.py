@@ -6,29 +6,47 @@ three the feature-based heuristics, its top twenty one of the feature sets.
 scikit-learn's ``SequentialFeatureSelector`` does the same search but keeps only the final
 set, not the order in which features entered nor the score after each step, which the
 book needs (the ranking and the selection curve); :func:`forward_selection` therefore runs
-the same greedy loop and records both, scoring each candidate with ``cross_val_score``.
+the same greedy loop and records both. Every candidate is scored on the same folds, whose
+training rows are undersampled to equal class counts once, before the search (an
+undersampler's draw depends on the classes only): what ``cross_val_score`` of an
+undersampler and the SVM in a pipeline would give, without rebuilding both for each of
+the thousands of fits of a search.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from imblearn.pipeline import Pipeline
 from imblearn.under_sampling import RandomUnderSampler
 from joblib import Parallel, delayed
 from sklearn.base import clone
-from sklearn.model_selection import StratifiedKFold, cross_val_score
+from sklearn.metrics import get_scorer
+from sklearn.model_selection import StratifiedKFold
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
-
 
 #: Columns of a selection's table: the step, the feature it added, the CV score after it.
 SELECTION_COLUMNS = ["step", "feature", "score"]
 
 
-def selection_estimator(random_state: int = 0) -> Pipeline:
-    """The paper's selection model, an RBF SVM, fitted on class-balanced (undersampled) rows."""
-    return Pipeline([("balance", RandomUnderSampler(random_state=random_state)), ("svm", SVC(kernel="rbf"))])
+def balanced_folds(y, cv: int = 5, random_state: int = 0, balance: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Stratified folds ``(training rows, validation rows)``, the training rows randomly
+    undersampled to equal class counts (in the order an undersampler returns them)."""
+    y = np.asarray(y)
+    folds = []
+    for train, val in StratifiedKFold(cv, shuffle=True, random_state=random_state).split(np.zeros(len(y)), y):
+        if balance:
+            sampler = RandomUnderSampler(random_state=random_state)
+            sampler.fit_resample(train.reshape(-1, 1), y[train])
+            train = train[sampler.sample_indices_]
+        folds.append((train, val))
+    return folds
+
+
+def cv_score(estimator, X: np.ndarray, y: np.ndarray, folds, scoring: str = "f1_macro") -> float:
+    """Mean validation score of ``estimator`` fitted on each fold's training rows."""
+    scorer = get_scorer(scoring)
+    return float(np.mean([scorer(clone(estimator).fit(X[train], y[train]), X[val], y[val]) for train, val in folds]))
 
 
 def forward_selection(
@@ -36,8 +54,9 @@ def forward_selection(
     y,  # their classes
     n_features: int = 3,  # how many features to rank
     *,
-    estimator=None,  # default: selection_estimator(random_state)
+    estimator=None,  # default: the paper's RBF SVM
     cv: int = 5,  # stratified folds scoring each candidate
+    balance: bool = True,  # undersample each fold's training rows to equal class counts
     scoring: str = "f1_macro",
     random_state: int = 0,
     n_jobs: int | None = None,
@@ -49,17 +68,19 @@ def forward_selection(
 
     Each step depends only on the features chosen before it, so a search continued from
     its own first steps (``start``) gives what a search run from nothing would."""
-    estimator = selection_estimator(random_state) if estimator is None else estimator
-    folds = StratifiedKFold(cv, shuffle=True, random_state=random_state)
+    estimator = SVC(kernel="rbf") if estimator is None else estimator
+    y = np.asarray(y)
+    folds = balanced_folds(y, cv, random_state, balance)
+    values = X.to_numpy(dtype=float)
+    position = {c: i for i, c in enumerate(X.columns)}
     chosen: list[str] = [] if start is None else list(start["feature"])
     scores: list[float] = [] if start is None else list(start["score"])
     candidates = [c for c in X.columns[X.nunique() > 1] if c not in chosen]
     for _ in tqdm(range(min(n_features - len(chosen), len(candidates))), desc="forward selection",
                   disable=not progress, leave=False):
-        trials = Parallel(n_jobs=n_jobs)(
-            delayed(cross_val_score)(clone(estimator), X[chosen + [c]], y, cv=folds, scoring=scoring)
-            for c in candidates)
-        means = np.array([t.mean() for t in trials])
+        base = [position[c] for c in chosen]
+        means = np.array(Parallel(n_jobs=n_jobs)(
+            delayed(cv_score)(estimator, values[:, base + [position[c]]], y, folds, scoring) for c in candidates))
         best = int(np.argmax(means))  # ties go to the earlier column, for determinism
         chosen.append(candidates.pop(best))
         scores.append(float(means[best]))

@@ -1,0 +1,91 @@
+"""The torch MLP: it learns, stops on the validation rows it is given, learns in a stack
+as it would alone, and in a grid search stops on each fold's own validation rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from sklearn.base import clone
+from sklearn.datasets import make_classification
+from sklearn.exceptions import NotFittedError
+
+from topicutils import search as search_module
+from topicutils.mlp import StackableMLPClassifier
+from topicutils.stacked import fit_together
+
+
+def _data(n=400, seed=0):
+    X, y = make_classification(n, 10, n_informative=4, n_classes=3, random_state=seed)
+    return X.astype(np.float32), np.array(["a", "b", "c"])[y]
+
+
+def test_it_learns_a_planted_signal_and_keeps_sklearn_conventions():
+    X, y = _data()
+    model = StackableMLPClassifier(hidden_layer_sizes=(32,), batch_size=16, random_state=0)
+    with pytest.raises(NotFittedError):
+        model.predict(X)
+    model.fit(X[:300], y[:300])
+    assert (model.predict(X[300:]) == y[300:]).mean() > 0.7  # chance: 1/3
+    assert model.predict_proba(X[:5]).sum(axis=1) == pytest.approx(np.ones(5), abs=1e-5)
+    assert list(model.classes_) == ["a", "b", "c"] and clone(model).get_params() == model.get_params()
+
+
+def test_it_stops_on_the_validation_rows_it_is_given():
+    X, y = _data()
+    noise = np.random.default_rng(0).permutation(y[300:])  # validation rows it cannot learn
+    patient = StackableMLPClassifier(max_epochs=40, patience=40, random_state=0).fit(X[:300], y[:300], (X[300:], noise))
+    hasty = StackableMLPClassifier(max_epochs=40, patience=2, random_state=0).fit(X[:300], y[:300], (X[300:], noise))
+    assert patient.n_epochs_ == 40 and hasty.n_epochs_ < 20
+    best = int(np.argmin([h["val_loss"] for h in hasty.history_]))
+    assert hasty.n_epochs_ == best + 1 + 2  # the best epoch, then the patience
+
+
+def test_a_member_learns_in_a_stack_as_it_would_alone():
+    X, y = _data()
+    data = [(X[:300], y[:300], X[300:], y[300:]), (X[100:], y[100:], X[:100], y[:100])]
+    make = lambda seed, batch: StackableMLPClassifier(hidden_layer_sizes=(8, 4), batch_size=batch, max_epochs=5,
+                                                     patience=99, random_state=seed)
+    together = fit_together([make(0, 16), make(1, 32)], data)
+    for (seed, batch), fitted, d in zip([(0, 16), (1, 32)], together, data):
+        alone = fit_together([make(seed, batch)], [d])[0]
+        np.testing.assert_allclose(fitted.predict_proba(X), alone.predict_proba(X), atol=1e-5)
+
+
+def test_the_l2_penalty_shrinks_the_weights():
+    X, y = _data()
+    norm = lambda m: sum(float((w.detach() ** 2).sum()) for w in m.module_.weights)
+    free = StackableMLPClassifier(alpha=0.0, max_epochs=20, patience=99, random_state=0).fit(X, y)
+    penalised = StackableMLPClassifier(alpha=5.0, max_epochs=20, patience=99, random_state=0).fit(X, y)
+    assert norm(penalised) < 0.5 * norm(free)
+
+
+def test_in_a_grid_search_each_fit_stops_on_its_folds_validation_rows(monkeypatch):
+    from imblearn.over_sampling import RandomOverSampler
+    from imblearn.pipeline import Pipeline
+    from sklearn.model_selection import StratifiedKFold
+    import pandas as pd
+
+    X, y = _data(300)
+    X = pd.DataFrame(X)
+    y = np.where(np.arange(300) < 240, "a", y)  # imbalanced: the sampler duplicates rows
+    seen = []
+    original = search_module.fit_together
+
+    def spy(estimators, datasets, progress=False):
+        seen.extend(datasets)
+        return original(estimators, datasets, progress)
+
+    monkeypatch.setattr(search_module, "fit_together", spy)
+    pipe = Pipeline([("balance", RandomOverSampler(random_state=0)),
+                     ("model", StackableMLPClassifier(max_epochs=3, random_state=0))])
+    folds = StratifiedKFold(3, shuffle=True, random_state=0)
+    search = search_module.FoldGridSearchCV(pipe, {"model__batch_size": [16, 32]}, cv=folds).fit(X, y)
+    assert len(seen) == 6
+    for train, val in search.folds_:
+        for X_fit, y_fit, X_val, y_val in (d for d in seen if len(d[3]) == len(val) and (d[3] == y[val]).all()):
+            fit_rows = {tuple(r) for r in X_fit.numpy().round(5)}
+            val_rows = {tuple(r) for r in X_val.numpy().round(5)}
+            assert not fit_rows & val_rows  # no duplicate on both sides
+            assert len(X_fit) > len(train)  # oversampled, training side only
+    assert all(torch.is_tensor(d[0]) for d in seen)

@@ -1,0 +1,160 @@
+"""The multilayer perceptron, as a scikit-learn estimator trained in stacks with torch.
+
+The paper's MLP (Hadjiantonis et al., 2024, Sec. IV-B) is tuned over its hidden layers and
+batch size, and, like its sequence models, stops early on the validation fold. This is
+the network of scikit-learn's ``MLPClassifier`` — ReLU hidden layers, a softmax output
+trained on cross-entropy with Adam, L2 penalty ``alpha``, Glorot-uniform initialisation —
+with two differences that the protocol needs: it stops on the validation rows it is given
+(scikit-learn's can only stop on a share of its own training rows, which after
+oversampling holds duplicates of rows it trains on), and its fits can be trained many at
+once by :func:`topicutils.stacked.fit_together`, as a grid search's are
+(:mod:`topicutils.search`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.model_selection import train_test_split
+from sklearn.utils.validation import check_is_fitted
+from torch import nn
+
+from topicutils.stacked import fit_together
+
+
+def to_matrix(X) -> torch.Tensor:
+    """Rows of features (a table or a 2-D array) as a float tensor (rows, features)."""
+    values = np.asarray(X, dtype=np.float32)
+    if values.ndim != 2:
+        raise ValueError(f"expected a table of rows × features, got an array of shape {values.shape}")
+    return torch.from_numpy(np.require(values, dtype=np.float32, requirements=["C", "W"]))
+
+
+class MLPStack(nn.Module):
+    """Several MLPs of the same layer sizes stacked on a leading *member* axis, each
+    initialised from its own generator as scikit-learn initialises its MLP."""
+
+    width = 0  # no recurrent state: topicutils.stacked draws no state masks
+
+    def __init__(self, n_inputs: int, hidden_layer_sizes, n_classes: int, alphas, generators=None):
+        super().__init__()
+        sizes = [n_inputs, *[int(h) for h in hidden_layer_sizes], n_classes]
+        m = len(alphas)
+        self.n_inputs, self.hidden_layer_sizes, self.n_classes = n_inputs, tuple(sizes[1:-1]), n_classes
+        self.register_buffer("alphas", torch.as_tensor(alphas, dtype=torch.float32))
+        self.weights = nn.ParameterList(nn.Parameter(torch.zeros(m, a, b)) for a, b in zip(sizes, sizes[1:]))
+        self.biases = nn.ParameterList(nn.Parameter(torch.zeros(m, b)) for b in sizes[1:])
+        generators = generators or [None] * m
+        with torch.no_grad():
+            for k, generator in enumerate(generators):
+                for w, b in zip(self.weights, self.biases):
+                    bound = (6 / (w.shape[1] + w.shape[2])) ** 0.5
+                    w[k].uniform_(-bound, bound, generator=generator)
+                    b[k].uniform_(-bound, bound, generator=generator)
+
+    def forward(self, x: torch.Tensor, input_mask=None, state_mask=None, members=None) -> torch.Tensor:
+        """Logits (members, batch, classes) of rows ``x`` (members, batch, inputs); the masks
+        are accepted for :func:`~topicutils.stacked.fit_together` and unused (no dropout)."""
+        pick = slice(None) if members is None else members
+        h = x
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b[pick][:, None], h, w[pick])
+            if i < len(self.weights) - 1:
+                h = torch.relu(h)
+        return h
+
+    def penalty(self, members) -> torch.Tensor:
+        """Each member's L2 penalty, ``alpha / 2`` times its squared weights (biases aside)."""
+        pick = slice(None) if members is None else members
+        return 0.5 * self.alphas[pick] * sum((w[pick] ** 2).sum(dim=(1, 2)) for w in self.weights)
+
+    def member(self, k: int) -> MLPStack:
+        """A stack of one: a copy of member ``k``."""
+        one = MLPStack(self.n_inputs, self.hidden_layer_sizes, self.n_classes, self.alphas[k:k + 1])
+        with torch.no_grad():
+            for mine, theirs in zip([*one.weights, *one.biases], [*self.weights, *self.biases]):
+                mine.copy_(theirs[k:k + 1])
+        return one
+
+
+class StackableMLPClassifier(ClassifierMixin, BaseEstimator):
+    """A multilayer perceptron classifier with early stopping on validation rows.
+
+    Parameters
+    ----------
+    hidden_layer_sizes : tuple of int
+        Units of each hidden layer (tuned by the grid search).
+    batch_size : int
+        Mini-batch size (tuned by the grid search).
+    alpha : float
+        L2 penalty on the weights (scikit-learn's default, 1e-4).
+    learning_rate : float
+        Adam's step size.
+    max_epochs, patience : int
+        Training stops after ``patience`` epochs without a lower validation loss; the
+        weights of the best epoch are kept.
+    validation_fraction : float
+        Stratified share of the training rows held out for early stopping when ``fit``
+        is given no validation rows.
+    random_state : int or None
+        Seeds the weights, the batches and the validation split.
+    threads : int
+        Torch threads of one fit.
+    """
+
+    #: Settings of the fits trained in one stack (topicutils.search).
+    stack_by = ("batch_size", "hidden_layer_sizes")
+
+    def __init__(self, hidden_layer_sizes=(64,), batch_size=32, alpha=1e-4, learning_rate=1e-3, max_epochs=200,
+                 patience=10, validation_fraction=0.1, random_state=None, threads=1):
+        self.hidden_layer_sizes = hidden_layer_sizes
+        self.batch_size = batch_size
+        self.alpha = alpha
+        self.learning_rate = learning_rate
+        self.max_epochs = max_epochs
+        self.patience = patience
+        self.validation_fraction = validation_fraction
+        self.random_state = random_state
+        self.threads = threads
+
+    def fit(self, X, y, validation_data=None):
+        """Train on rows ``X`` and classes ``y``, stopping early on ``validation_data`` =
+        (X, y) if given, else on a stratified share of ``X``."""
+        if validation_data is None:
+            codes = np.unique(np.asarray(y), return_inverse=True)[1]
+            fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=self.validation_fraction,
+                                                  stratify=codes, random_state=self.random_state)
+            data = to_matrix(X)
+            X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
+        return fit_together([self], [(X, y, *validation_data)])[0]
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities (softmax of the output layer), in the order of ``classes_``."""
+        check_is_fitted(self)
+        with torch.no_grad():
+            return torch.softmax(self.module_(to_matrix(X)[None])[0], dim=1).numpy()
+
+    def predict(self, X) -> np.ndarray:
+        """The most probable class of each row."""
+        probabilities = self.predict_proba(X)  # first: it says so if the model is not fitted
+        return self.classes_[probabilities.argmax(axis=1)]
+
+    # -- how topicutils.stacked.fit_together trains it ---------------------------------
+    def _stack_key(self):
+        """hidden_layer_sizes"""
+        return tuple(self.hidden_layer_sizes)
+
+    def _inputs(self, X) -> torch.Tensor:
+        return to_matrix(X)
+
+    def _dropout(self) -> tuple[float, float, int]:
+        return 0.0, 0.0, 0
+
+    @staticmethod
+    def _new_stack(estimators, n_inputs: int, n_classes: int, generators) -> MLPStack:
+        return MLPStack(n_inputs, estimators[0].hidden_layer_sizes, n_classes, [e.alpha for e in estimators], generators)
+
+    def _keep(self, member: MLPStack, n_inputs: int, n_classes: int) -> None:
+        self.module_ = member.eval()
+        self.n_features_in_ = n_inputs

@@ -1,0 +1,207 @@
+"""Training many small torch networks at once, as one network stacked on a *member* axis.
+
+Small networks on a CPU spend most of their time in per-batch overhead, not arithmetic.
+:func:`fit_together` trains many of them as one stacked module (each weight tensor with a
+leading member axis), each member with its own data, seed, batches, dropout masks,
+optimiser state and early stopping on its own validation rows, so that it learns as it
+would alone. The estimators it trains (:class:`topicutils.recurrent.RecurrentClassifier`,
+:class:`topicutils.mlp.StackableMLPClassifier`) say how through a few hooks:
+``_inputs(X)`` (rows as a tensor), ``_new_stack(estimators, n_inputs, n_classes,
+generators)`` (a module whose ``forward(x, input_mask, state_mask, members)`` returns
+logits (members, batch, classes), with ``member(k)`` and ``width``), ``_dropout()``
+(input rate, state rate, state units), ``_stack_key()`` (what members must share) and
+``_keep(member, n_inputs, n_classes)`` (keep the trained member).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from sklearn.metrics import f1_score
+from torch import nn
+from tqdm.auto import tqdm
+
+
+def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
+    """Inverted-dropout mask: 0 with probability ``rate``, else 1 / (1 − rate)."""
+    if rate == 0:
+        return torch.ones(shape)
+    return torch.bernoulli(torch.full(shape, 1 - rate), generator=generator) / (1 - rate)
+
+
+class _MaskedAdam:
+    """Adam (as :class:`torch.optim.Adam` without weight decay) on parameters stacked on a
+    leading model axis, stepping only the members given: each member has its own step
+    count and learning rate, and a member that sits a step out is left exactly as it was
+    (a plain optimiser would still move it by its momentum)."""
+
+    def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
+        self.params = list(params)
+        self.learning_rates, self.betas, self.eps = learning_rates, betas, eps
+        self.steps = torch.zeros(len(learning_rates))
+        self.first = [torch.zeros_like(p) for p in self.params]
+        self.second = [torch.zeros_like(p) for p in self.params]
+
+    @torch.no_grad()
+    def step(self, members: torch.Tensor) -> None:
+        beta1, beta2 = self.betas
+        self.steps[members] += 1
+        steps = self.steps[members]
+        step_size = self.learning_rates[members] / (1 - beta1 ** steps)
+        root_correction = (1 - beta2 ** steps).sqrt()
+        for p, first, second in zip(self.params, self.first, self.second):
+            shape = (-1,) + (1,) * (p.dim() - 1)
+            grad = p.grad[members]
+            m = first[members].lerp_(grad, 1 - beta1)
+            v = second[members].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            first[members], second[members] = m, v
+            p[members] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
+
+
+def _padded(tensors, width: int | None = None) -> torch.Tensor:
+    """Stack tensors of different lengths on a new first axis, zero-padded to the longest."""
+    width = width or max(len(t) for t in tensors)
+    out = tensors[0].new_zeros((len(tensors), width) + tuple(tensors[0].shape[1:]))
+    for k, t in enumerate(tensors):
+        out[k, :len(t)] = t
+    return out
+
+
+class _EpochPlan(NamedTuple):
+    """Every mini-batch of one epoch for the members of a stack, on padded axes
+    (members, batches, rows): rows to read, loss weights, valid counts, dropout masks."""
+
+    n_batches: torch.Tensor  # (members,)
+    index: torch.Tensor  # (members, batches, rows) into the concatenated training rows
+    weight: torch.Tensor  # 1 / batch length for the batch's rows, 0 for padding
+    count: torch.Tensor  # (members, batches) rows in each batch
+    input_mask: torch.Tensor | None  # (members, batches, rows, inputs); None: no member has dropout
+    state_mask: torch.Tensor | None  # (members, batches, rows, width)
+
+
+def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: int) -> _EpochPlan:
+    """Shuffle each member's rows and draw its dropout masks (one per sequence) for a whole
+    epoch from its own generator, so that no per-batch work is left to Python loops and a
+    member's draws do not depend on the other members."""
+    n_batches = [-(-n // e.batch_size) for e, n in zip(estimators, sizes)]
+    m, most, rows = len(estimators), max(n_batches), max(e.batch_size for e in estimators)
+    index = torch.zeros(m, most, rows, dtype=torch.long)
+    weight, count = torch.zeros(m, most, rows), torch.zeros(m, most)
+    masked = any(rate > 0 for e in estimators for rate in e._dropout()[:2])
+    input_mask = torch.zeros(m, most, rows, n_inputs) if masked else None
+    state_mask = torch.ones(m, most, rows, width) if masked else None
+    for j, (e, n, offset, generator) in enumerate(zip(estimators, sizes, offsets, generators)):
+        order = torch.randperm(n, generator=generator)
+        input_rate, state_rate, state_units = e._dropout()
+        masks = (dropout_mask((n, n_inputs), input_rate, generator), dropout_mask((n, state_units), state_rate, generator))
+        batch, position = torch.arange(n) // e.batch_size, torch.arange(n) % e.batch_size
+        index[j] = offset
+        index[j, batch, position] = order + offset
+        count[j, :n_batches[j]] = torch.bincount(batch, minlength=n_batches[j]).float()
+        weight[j, batch, position] = 1 / count[j, batch]
+        if masked:
+            input_mask[j, batch, position] = masks[0]
+            state_mask[j, batch, position, :state_units] = masks[1]
+    return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
+
+
+def fit_together(estimators, datasets, progress: bool = False):
+    """Fit several stackable estimators at once, each on its own data, as one stacked
+    network; return the estimators, fitted.
+
+    ``datasets[k]`` is ``(X, y, X_val, y_val)`` for ``estimators[k]``. Each member keeps
+    its own settings (sizes, dropout, learning rate, epochs, patience, seed), batches,
+    dropout masks and early stopping on its validation rows, so a member learns as it
+    would alone (up to floating-point rounding); stacking only saves the per-batch
+    overhead that dominates such small networks on a CPU. All must be of one class and
+    share its ``_stack_key()``, the number of classes and the inputs.
+    """
+    if len({(type(e), e._stack_key()) for e in estimators}) != 1:
+        raise ValueError(f"estimators fitted together must be of one kind and share {estimators[0]._stack_key.__doc__}")
+    first = estimators[0]
+    torch.set_num_threads(first.threads)
+    generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
+    train_x, train_y, val_x, val_y = [], [], [], []
+    for e, (X, y, X_val, y_val) in zip(estimators, datasets):
+        e.classes_, codes = np.unique(np.asarray(y), return_inverse=True)
+        unknown = set(np.asarray(y_val)) - set(e.classes_)
+        if unknown:
+            raise ValueError(f"validation rows have classes {sorted(unknown)} that the training rows lack")
+        train_x.append(e._inputs(X))
+        train_y.append(torch.as_tensor(codes, dtype=torch.long))
+        val_x.append(e._inputs(X_val))
+        val_y.append(torch.as_tensor(np.searchsorted(e.classes_, np.asarray(y_val)), dtype=torch.long))
+    n_classes = {len(e.classes_) for e in estimators}
+    if len(n_classes) != 1 or len({x.shape[-1] for x in train_x + val_x}) != 1:
+        raise ValueError("estimators fitted together must see the same number of classes and of inputs")
+    n_classes, n_inputs = n_classes.pop(), train_x[0].shape[-1]
+    stack = type(first)._new_stack(estimators, n_inputs, n_classes, generators)
+    optimiser = _MaskedAdam(stack.parameters(), torch.tensor([float(e.learning_rate) for e in estimators]))
+
+    offsets = np.cumsum([0] + [len(x) for x in train_x])
+    all_x, all_y = torch.cat(train_x), torch.cat(train_y)
+    val_lengths = torch.tensor([len(x) for x in val_x])
+    val_x, val_y = _padded(val_x), _padded(val_y)
+    val_weight = (torch.arange(val_x.shape[1])[None] < val_lengths[:, None]).float() / val_lengths[:, None]
+
+    m = len(estimators)
+    best_loss, waited, stopped = np.full(m, np.inf), np.zeros(m, int), np.zeros(m, bool)
+    best = [p.detach().clone() for p in stack.parameters()]
+    histories = [[] for _ in estimators]
+    for epoch in tqdm(range(max(e.max_epochs for e in estimators)), desc="epochs", disable=not progress, leave=False):
+        running = [k for k, e in enumerate(estimators) if not stopped[k] and epoch < e.max_epochs]
+        if not running:
+            break
+        stack.train()
+        plan = _epoch_plan([estimators[k] for k in running], [len(train_x[k]) for k in running],
+                           [int(offsets[k]) for k in running], [generators[k] for k in running], n_inputs, stack.width)
+        train_loss = np.zeros(m)
+        ids = torch.tensor(running)
+        for step in range(plan.n_batches.max().item()):
+            active = torch.nonzero(plan.n_batches > step).flatten()
+            members = ids[active]
+            index = plan.index[active, step]
+            masks = (None, None) if plan.input_mask is None else (plan.input_mask[active, step], plan.state_mask[active, step])
+            logits = stack(all_x[index], *masks, members=None if len(members) == m else members)
+            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
+                                                 reduction="none").view(len(members), -1)
+            per_member = (losses * plan.weight[active, step]).sum(dim=1)
+            if hasattr(stack, "penalty"):  # e.g. an L2 penalty, per row of the batch
+                per_member = per_member + stack.penalty(None if len(members) == m else members) / plan.count[active, step]
+            for p in stack.parameters():
+                p.grad = None
+            per_member.sum().backward()
+            optimiser.step(members)
+            train_loss[members.numpy()] += (per_member.detach() * plan.count[active, step]).numpy()
+        stack.eval()
+        members = torch.tensor(running)
+        with torch.no_grad():
+            logits = stack(val_x[members], members=members)
+            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), val_y[members].reshape(-1),
+                                                 reduction="none").view(len(running), -1)
+            val_loss = (losses * val_weight[members]).sum(dim=1).numpy()
+        improved = np.zeros(m, bool)
+        for j, k in enumerate(running):
+            n_val = int(val_lengths[k])
+            f1 = f1_score(val_y[k, :n_val].numpy(), logits[j, :n_val].argmax(1).numpy(), average="macro")
+            histories[k].append(dict(epoch=epoch + 1, train_loss=train_loss[k] / len(train_x[k]),
+                                     val_loss=float(val_loss[j]), val_f1=f1))
+            if val_loss[j] < best_loss[k] - 1e-6:
+                best_loss[k], waited[k], improved[k] = val_loss[j], 0, True
+            else:
+                waited[k] += 1
+                stopped[k] = waited[k] >= estimators[k].patience
+        if improved.any():
+            keep = torch.from_numpy(improved)
+            with torch.no_grad():
+                for saved, p in zip(best, stack.parameters()):
+                    saved[keep] = p[keep]
+    with torch.no_grad():
+        for saved, p in zip(best, stack.parameters()):
+            p.copy_(saved)
+    for k, e in enumerate(estimators):
+        e._keep(stack.member(k), n_inputs, n_classes)
+        e.history_, e.n_epochs_ = histories[k], len(histories[k])
+    return estimators
