@@ -53,8 +53,9 @@ html: $(STAMP)
 book: notebooks
 	$(MAKE) html
 
+# two workers, each test file on one worker in order (the notebook tests of a file share a cache)
 test: data
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS)
 
 benchmark: data
 	$(BIN)/python benchmarks/run.py $(if $(filter 1 true yes,$(QUICK)),--quick)

@@ -61,8 +61,8 @@ side_by_side(spb_classes, index="class", columns=["set"])
 # energy, the speaker's head direction and the std of speech energy):
 
 # %%
-rankings = {(group, runner.splits(group)[s].seed): runner.ranking(group, s, "three_class") for group in GROUPS for s in splits}
-rankings
+rankings = runner.rankings(GROUPS, "three_class")
+rankings.pivot(index=["group", "seed"], columns="step", values="feature")
 
 # %% [markdown]
 # The heuristics of the first seed, on all sessions: each feature's distribution per class
@@ -87,8 +87,7 @@ plot_score_heatmap(heuristic_summary, title="feature-based heuristic, three clas
 
 # %%
 results.record("04_baselines", rule_coverage=coverage, spb_per_class=with_reference(spb_classes), spb=with_reference(score_summary(spb)),
-               heuristic=heuristic_summary,
-               rankings={f"{g} seed {s}": r for (g, s), r in rankings.items()});
+               heuristic=heuristic_summary, rankings=rankings);
 
 # %% [markdown]
 # ## Recap

@@ -88,7 +88,9 @@ def check_04_baselines(recorded, data_dir):
     spb = _records(recorded, "spb_per_class")
     assert set(spb["class"]) == {"not appropriate", "appropriate/needed"} and set(spb["set"]) == {"test", "holdout"}
     assert spb.loc[spb["set"] == "test", "paper_mean"].notna().all()
-    assert all(len(features) == 3 for features in recorded["rankings"].values())
+    rankings = _records(recorded, "rankings")
+    assert rankings.groupby(["group", "seed"])["feature"].nunique().eq(3).all() and set(rankings["group"]) == set(GROUPS)
+    assert rankings["feature"].isin(FEATURE_COLUMNS).all()
     assert set(_records(recorded, "heuristic")["group"]) == set(GROUPS)
 
 

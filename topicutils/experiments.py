@@ -243,6 +243,14 @@ class ExperimentRunner:
         self._selections[path] = stored  # memoised here too, also without the disk cache
         return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
 
+    def rankings(self, groups, task_name: str = "three_class", progress: bool = True) -> pd.DataFrame:
+        """The first ``n_select`` features of the selection on every split of each group:
+        one row per group, seed and step, with the feature and its CV score."""
+        pairs = [(g, s) for g in groups for s in self.split_indices(g)]
+        return pd.concat([self.selection_table(g, s, task_name).assign(group=g, seed=self.splits(g)[s].seed)
+                          for g, s in tqdm(pairs, desc="feature rankings", disable=not progress)],
+                         ignore_index=True)[["group", "seed", *SELECTION_COLUMNS]]
+
     def ranking(self, group: str, split: int, task_name: str, features: str = "all") -> list[str]:
         """The first ``n_select`` features of the selection, in the order they were chosen."""
         return self.selection_table(group, split, task_name, features)["feature"].tolist()
@@ -422,7 +430,7 @@ class ExperimentRunner:
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
             remote = list(stacked.values()) + classic
-        for cell in (c for batch in classic for c in batch):
+        for cell in tqdm([c for batch in classic for c in batch], desc="feature selections", disable=not progress or not classic):
             self._select_for(cell)  # the selections the cells share, once, before the cells spread out
         for batch, tables in zip(remote, map_batches(_run_batch, shipped, remote, n_jobs=self.n_jobs, client=self.client,
                                                      progress=progress, desc="cells")):
