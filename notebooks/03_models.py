@@ -9,6 +9,11 @@
 # on macro F1, and the five fold models of the best setting are scored on the test set
 # (unseen utterances of the training sessions) and on the holdout session (an unseen
 # group). The feature-based heuristic (next chapter) is the baseline row.
+#
+# The MLP is scikit-learn's network (ReLU layers, softmax, Adam, a small L2 penalty)
+# trained in torch (`topicutils.mlp`), because the paper stops it early on the validation
+# fold, which scikit-learn cannot: its own early stopping holds out a share of the already
+# oversampled training rows, so copies of one utterance would sit on both sides.
 
 # %%
 from topicutils import results

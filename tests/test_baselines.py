@@ -37,3 +37,14 @@ def test_threshold_heuristic_handles_two_classes_and_reversed_order():
 def test_threshold_heuristic_is_a_scikit_learn_estimator():
     h = ThresholdHeuristic(feature="f", n_thresholds=20)
     assert clone(h).get_params() == {"feature": "f", "n_thresholds": 20}
+
+
+def test_the_threshold_heuristic_refuses_more_classes_than_intervals():
+    import numpy as np
+    import pytest
+
+    from topicutils.baselines import ThresholdHeuristic
+
+    X = np.arange(40, dtype=float).reshape(-1, 1)
+    with pytest.raises(ValueError, match="needs 2 or 3 classes, got 4"):
+        ThresholdHeuristic().fit(X, np.repeat(list("abcd"), 10))

@@ -117,6 +117,21 @@ def test_non_numeric_cell_names_file_line_and_column(small_data):
         load_utterances(small_data)
 
 
+@pytest.mark.parametrize("value", ["inf", "-inf", "Infinity"])
+def test_an_infinite_cell_names_file_line_and_column(small_data, value):
+    path = _edit_csv(small_data, lambda t: _set(t, 3, "kinect_head_to_robot_speaker_after", value))
+    with pytest.raises(DatasetError, match=rf"{path.name}, line 5, column 'kinect_head_to_robot_speaker_after': "
+                                           rf"'{value}' is not a finite number"):
+        load_utterances(small_data)
+
+
+def test_an_empty_file_is_named(small_data):
+    path = csv_of(small_data)
+    path.write_text("")
+    with pytest.raises(DatasetError, match=rf"{path.name}: the file is empty"):
+        read_session(path)
+
+
 def test_unknown_speaker_id_is_named(small_data):
     _edit_csv(small_data, lambda t: _set(t, 0, "active", "7"))
     with pytest.raises(DatasetError, match="line 2, column 'active': speaker id 7"):

@@ -189,7 +189,29 @@ def test_command_line_passes_extra_parameters(monkeypatch, tmp_path):
 
     calls = []
     monkeypatch.setattr(execute, "execute_notebook", lambda source, output, parameters, progress: calls.append(parameters))
-    assert execute.main(["01_data", "--quick", "-p", "N_SEEDS", "2", "-p", "VARIANT", "public",
+    assert execute.main(["03_models", "--quick", "-p", "N_SEEDS", "2", "-p", "VARIANT", "public",
                          "--output-dir", str(tmp_path)]) == 0
     assert calls == [{"QUICK": True, "N_SEEDS": 2, "VARIANT": "public"}]
     assert execute.main(["99_nothing"]) == 1
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("SEED", "abc", "parameter SEED must be of type int, not 'abc'"),
+    ("QUICK", "maybe", "parameter QUICK must be of type bool, not 'maybe'"),
+    ("QUICK", 1, "parameter QUICK must be of type bool, not 1"),
+    ("SEEDS", 2, "no notebook has a parameter 'SEEDS'"),
+])
+def test_parameters_are_checked_against_the_notebooks_declarations(name, value, message):
+    from topicutils.execute import check_parameters
+
+    with pytest.raises(ValueError, match=message):
+        check_parameters(SOURCES, {name: value})
+    check_parameters(SOURCES, {"QUICK": True, "SEED": 3, "N_JOBS": 1, "TOP_K": 10})
+
+
+def test_the_command_line_refuses_a_bad_parameter_before_running_anything(monkeypatch, tmp_path, capsys):
+    from topicutils import execute
+
+    monkeypatch.setattr(execute, "execute_notebook", lambda *a, **k: pytest.fail("ran"))
+    assert execute.main(["--quick", "-p", "SEED", "abc", "--output-dir", str(tmp_path)]) == 2
+    assert "parameter SEED must be of type int" in capsys.readouterr().err

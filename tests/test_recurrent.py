@@ -170,3 +170,14 @@ def test_padded_units_of_a_stack_stay_silent():
     torch.testing.assert_close(stack(x)[0], alone(x[:1])[0])
     stack(x).sum().backward()
     assert torch.all(stack.w_state.grad[0, 3:] == 0) and torch.all(stack.w_input.grad[0, :, :, 3:] == 0)
+
+
+def test_sklearn_recognises_the_sequence_scaler_as_a_transformer_and_an_unfitted_model():
+    from sklearn.base import is_classifier
+    from sklearn.exceptions import NotFittedError
+    from sklearn.utils._tags import get_tags
+
+    assert get_tags(SequenceScaler()).transformer_tags is not None
+    assert is_classifier(RecurrentClassifier())
+    with pytest.raises(NotFittedError):
+        RecurrentClassifier().predict(np.zeros((2, 17, 3)))

@@ -72,6 +72,9 @@ class ThresholdHeuristic(ClassifierMixin, BaseEstimator):
         values, labels = self._values(X), np.asarray(y)
         self.classes_, codes = np.unique(labels, return_inverse=True)
         k = len(self.classes_)
+        if not 2 <= k <= 3:
+            raise ValueError(f"ThresholdHeuristic maps three intervals to classes: it needs 2 or 3 classes, "
+                             f"got {k} ({list(self.classes_)})")
         candidates = np.unique(np.nanquantile(values, np.linspace(0, 1, self.n_thresholds)))
         below = np.stack([np.bincount(codes[values < t], minlength=k) for t in candidates])  # thresholds × classes
         total = np.bincount(codes, minlength=k)

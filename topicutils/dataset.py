@@ -75,6 +75,8 @@ def read_session(path: str | os.PathLike) -> pd.DataFrame:
         raise DatasetError(f"{path}: file not found.")
     try:
         raw = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""])
+    except pd.errors.EmptyDataError as error:
+        raise DatasetError(f"{path}: the file is empty (no header, no rows). Restore it from the dataset.") from error
     except (pd.errors.ParserError, UnicodeDecodeError) as error:
         raise DatasetError(f"{path}: not a readable CSV ({error}).") from error
     missing = [c for c in AGGREGATED_COLUMNS if c not in raw.columns]
@@ -90,6 +92,9 @@ def read_session(path: str | os.PathLike) -> pd.DataFrame:
         bad = numbers.isna() & table[column].notna()
         if bad.any():
             _fail_at(path, bad, column, lambda i: f"{table.at[i, column]!r} is not a number")
+        infinite = np.isinf(numbers)  # a missing value is written as an empty cell, never as inf
+        if infinite.any():
+            _fail_at(path, infinite, column, lambda i: f"{table.at[i, column]!r} is not a finite number")
         table[column] = numbers.astype(float)
     unknown = ~table["annotation"].isin(LABELS + (UNLABELLED,))
     if unknown.any():

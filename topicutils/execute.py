@@ -60,6 +60,34 @@ def notebook_sources(directory: Path = NOTEBOOK_DIR) -> list[Path]:
     return sorted(directory.glob("[0-9][0-9]_*.py"))
 
 
+def declared_parameters(source: Path) -> dict[str, type]:
+    """The names and types a notebook's ``parameters`` cell declares (``NAME: type = value``)."""
+    cell = next(c for c in jupytext.read(source).cells if "parameters" in c.metadata.get("tags", []))
+    return {node.target.id: {"bool": bool, "int": int, "float": float, "str": str}.get(ast.unparse(node.annotation), object)
+            for node in ast.parse(cell.source).body if isinstance(node, ast.AnnAssign)}
+
+
+def check_parameters(sources: list[Path], parameters: dict[str, Any]) -> None:
+    """Raise ValueError naming the parameter if ``parameters`` gives one that none of the
+    notebooks declares, or to a notebook a value of another type than it declares (an int
+    passes for a float)."""
+    declared = {source: declared_parameters(source) for source in sources}
+    for name, value in parameters.items():
+        if not any(name in names for names in declared.values()):
+            known = sorted({n for names in declared.values() for n in names})
+            raise ValueError(f"no notebook has a parameter {name!r}; they declare {known}")
+        for source in (s for s, names in declared.items() if name in names):
+            _check_type(source, name, declared[source][name], value)
+
+
+def _check_type(source: Path, name: str, kind: type, value: Any) -> None:
+    """Raise ValueError unless ``value`` is of the declared ``kind`` (a bool is no int)."""
+    number = isinstance(value, int) and not isinstance(value, bool)
+    fits = (isinstance(value, kind) and not (kind is int and isinstance(value, bool))) or (kind is float and number)
+    if kind is not object and not fits:
+        raise ValueError(f"{source.name}: parameter {name} must be of type {kind.__name__}, not {value!r}")
+
+
 def execute_notebook(
     source: Path,  # a py:percent notebook
     output: Path,  # the executed .ipynb to write
@@ -107,6 +135,11 @@ def main(argv: list[str] | None = None) -> int:
             parameters[name] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
             parameters[name] = value
+    try:
+        check_parameters(sources, parameters)  # all checked before the first runs
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     record = args.output_dir / RUN_RECORD
     record.unlink(missing_ok=True)  # a run that stops half-way leaves no record
     for source in sources:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import torch
-from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin
 from sklearn.model_selection import train_test_split
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
@@ -257,7 +257,7 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
                                             self.recurrent_dropout, stack=member).eval()
 
 
-class SequenceScaler(BaseEstimator):
+class SequenceScaler(TransformerMixin, BaseEstimator):
     """The paper's preprocessing for sequences: per-participant z-score, imputation and
     min–max to [−1, 1] of each signal, with statistics pooled over the time steps (so the
     shape of a signal over the 4 s survives), fitted on training rows only.

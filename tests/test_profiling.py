@@ -1,0 +1,29 @@
+"""Spans of work are logged only when asked for, and add up per kind."""
+
+from __future__ import annotations
+
+from topicutils.profiling import PROFILE_ENV, read_spans, summarise, timed
+
+
+def test_spans_are_logged_to_the_file_the_environment_names(tmp_path, monkeypatch):
+    log = tmp_path / "profile.jsonl"
+    monkeypatch.delenv(PROFILE_ENV, raising=False)
+    with timed("ignored"):
+        pass
+    monkeypatch.setenv(PROFILE_ENV, str(log))
+    for model in ("RF", "RF", "DT"):
+        with timed("grid search fits", model=model):
+            sum(range(10_000))
+    with timed("forward selection"):
+        pass
+    spans = read_spans(log)
+    assert len(spans) == 4 and "ignored" not in set(spans["kind"])
+    table = summarise(spans)
+    rf = table[(table["kind"] == "grid search fits") & (table["model"] == "RF")]
+    assert rf["count"].item() == 2
+    assert rf["seconds"].item() == spans.loc[spans["model"] == "RF", "seconds"].sum()
+    assert table["seconds"].is_monotonic_decreasing
+
+
+def test_a_missing_log_is_an_empty_profile(tmp_path):
+    assert summarise(read_spans(tmp_path / "none.jsonl")).empty
