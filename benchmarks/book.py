@@ -28,19 +28,11 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 
 
-def git_commit(root: Path) -> str:
-    """The commit of the code profiled, marked ``+dirty`` when the tree has changes."""
-    def git(*args):
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
-    commit = git("rev-parse", "HEAD") or "unknown"
-    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
-
-
 def profile_book(quick: bool, n_jobs: int, only=None, render: bool = False, extra=None) -> dict:
     """Execute the notebooks from an empty cache and return the timings."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import PROFILE_ENV, read_spans, summarise
+    from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}

@@ -125,7 +125,10 @@ def main() -> None:
     else:
         report = run(args.quick, args.n_jobs, args.only)
         name = ("quick" if args.quick else "full") + (f"-{args.only}" if args.only else "")
-    report["date"] = time.strftime("%Y-%m-%d")
+    from topicutils.paths import PROJECT_ROOT
+    from topicutils.profiling import git_commit
+
+    report.update(date=time.strftime("%Y-%m-%d"), commit=git_commit(PROJECT_ROOT))
     (RESULTS / f"{name}.json").write_text(json.dumps(report, indent=2))
     print(f"written {RESULTS / f'{name}.json'}")
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,6 +36,15 @@ def timed(kind: str, **labels):
                               default=str)
             with open(path, "a") as log:  # one short line per write: appends from processes do not interleave
                 log.write(line + "\n")
+
+
+def git_commit(root: str | os.PathLike) -> str:
+    """The commit of the code in ``root``, marked ``+dirty`` when tracked files have changes,
+    so that a measurement names the code it measured."""
+    def git(*args) -> str:
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
+    commit = git("rev-parse", "HEAD") or "unknown"
+    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
 
 
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
