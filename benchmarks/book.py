@@ -28,35 +28,43 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 
 
-def profile_book(quick: bool, n_jobs: int, only=None, render: bool = False, extra=None) -> dict:
-    """Execute the notebooks from an empty cache and return the timings."""
+def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None) -> dict:
+    """Execute the notebooks from an empty cache; write the timings to ``path`` after every
+    chapter (``"complete": false`` until the last), so a stopped profile keeps what it measured."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
-    chapters = {}
+    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
+                  parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
+                  python=platform.python_version(), complete=False, chapters={})
+
+    def save(spans_file: Path) -> None:
+        report.update(total_seconds=round(sum(report["chapters"].values()), 1),
+                      work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"))
+        path.write_text(json.dumps(report, indent=2) + "\n")
+
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
+        spans = scratch / "profile.jsonl"
         os.environ.update(TOPICUTILS_CACHE=str(scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
-                          **{PROFILE_ENV: str(scratch / "profile.jsonl")})
+                          **{PROFILE_ENV: str(spans)})
         for source in sources:
             start = time.perf_counter()
             execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters)
-            chapters[source.stem] = round(time.perf_counter() - start, 1)
-            print(f"{source.stem}: {chapters[source.stem]} s", flush=True)
+            report["chapters"][source.stem] = round(time.perf_counter() - start, 1)
+            print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
+            save(spans)
         if render:
             start = time.perf_counter()
             subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
                             "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
-            chapters["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
-        spans = read_spans(scratch / "profile.jsonl")
-    work = summarise(spans)
-    return dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
-                parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                python=platform.python_version(), total_seconds=round(sum(chapters.values()), 1),
-                chapters=chapters, work=work.round({"seconds": 1}).to_dict("records"))
+            report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
+        report["complete"] = True
+        save(spans)
+    return report
 
 
 def main() -> None:
@@ -67,10 +75,9 @@ def main() -> None:
     parser.add_argument("--render", action="store_true", help="also time the HTML build")
     parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
     args = parser.parse_args()
-    report = profile_book(args.quick, args.n_jobs, args.only, args.render)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
-    path.write_text(json.dumps(report, indent=2) + "\n")
+    report = profile_book(args.quick, args.n_jobs, path, args.only, args.render)
     print(f"total {report['total_seconds']} s; written {path}")
 
 

@@ -1,0 +1,59 @@
+"""Time CI as it runs: ``bash .ci/run`` on a fresh clone of the committed HEAD, with
+``../shared`` beside it, as CI lays it out.
+
+    python benchmarks/ci.py        # writes benchmarks/results/ci.json
+
+Records the wall time and exit code of the whole run and of its phases (the lines
+``.ci/run`` prints between them are matched: install and quick book, tests), with the
+commit, so the CI figures in the README come from a file. The clone's virtual
+environment is made from the project's own files, as on a fresh machine (packages come
+from pip's cache where it has them).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+
+def main() -> int:
+    sys.path.insert(0, str(ROOT))
+    from topicutils.profiling import git_commit
+
+    commit = git_commit(ROOT)
+    shared = (ROOT.parent / "shared").resolve()
+    with tempfile.TemporaryDirectory() as scratch:
+        parent = Path(scratch)
+        subprocess.run(["git", "clone", "--quiet", str(ROOT), str(parent / "main")], check=True)
+        (parent / "shared").symlink_to(shared)
+        environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {"CI": "true"}
+        start, marks = time.perf_counter(), {}
+        process = subprocess.Popen(["bash", ".ci/run"], cwd=parent / "main", env=environment, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
+        for line in process.stdout:
+            sys.stdout.write(line)
+            if "python -m pytest" in line and "tests started" not in marks:
+                marks["tests started"] = round(time.perf_counter() - start, 1)
+        code = process.wait()
+        seconds = round(time.perf_counter() - start, 1)
+    phases = {"set-up and quick book": marks.get("tests started"),
+              "tests": round(seconds - marks["tests started"], 1) if "tests started" in marks else None}
+    report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
+                  cores=os.cpu_count(), machine=platform.machine())
+    (HERE / "results").mkdir(exist_ok=True)
+    (HERE / "results" / "ci.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(f"CI {'passed' if code == 0 else 'FAILED'} in {seconds} s; written {HERE / 'results' / 'ci.json'}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
