@@ -58,8 +58,7 @@ test: data
 	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS)
 
 benchmark: data
-	$(BIN)/python benchmarks/run.py $(if $(filter 1 true yes,$(QUICK)),--quick)
-	$(BIN)/python benchmarks/run.py --inference
+	$(BIN)/python benchmarks/book.py --render $(if $(filter 1 true yes,$(QUICK)),--quick)
 
 lab: data
 	$(BIN)/jupyter lab notebooks/

@@ -419,7 +419,8 @@ class ExperimentRunner:
             else:
                 classic.append([c])
         if progress and unique:
-            tqdm.write(f"{len(unique)} cells: {len(unique) - len(todo)} cached, {len(todo)} to compute")
+            tqdm.write(f"{len(unique)} cell{'s' * (len(unique) != 1)}: {len(unique) - len(todo)} cached, "
+                       f"{len(todo)} to compute")
         finished = {}
         shipped = self
         if self.client is None:

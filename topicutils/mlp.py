@@ -16,11 +16,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.model_selection import train_test_split
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
-from topicutils.stacked import fit_together
+from topicutils.stacked import fit_alone
 
 
 def to_matrix(X) -> torch.Tensor:
@@ -121,13 +120,7 @@ class StackableMLPClassifier(ClassifierMixin, BaseEstimator):
     def fit(self, X, y, validation_data=None):
         """Train on rows ``X`` and classes ``y``, stopping early on ``validation_data`` =
         (X, y) if given, else on a stratified share of ``X``."""
-        if validation_data is None:
-            codes = np.unique(np.asarray(y), return_inverse=True)[1]
-            fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=self.validation_fraction,
-                                                  stratify=codes, random_state=self.random_state)
-            data = to_matrix(X)
-            X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
-        return fit_together([self], [(X, y, *validation_data)])[0]
+        return fit_alone(self, X, y, validation_data)
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (softmax of the output layer), in the order of ``classes_``."""

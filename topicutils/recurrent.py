@@ -12,9 +12,9 @@ enters the gates. PyTorch's fused ``nn.LSTM``/``nn.GRU`` have no recurrent dropo
 :class:`RecurrentClassifier` wraps it with ``fit``/``predict``/``predict_proba`` and
 ``random_state``, so the grid search, the runner and pipelines drive it like any other
 model. Such small networks spend most of their time on a CPU in per-batch overhead, so
-training is done by :func:`fit_together`, which fits many classifiers at once as one
-:class:`RecurrentStack`: a member learns as it would alone, in a fraction of the time
-(``benchmarks/`` has the numbers). That, more than anything, is why this is a wrapper of
+training is done by :func:`topicutils.stacked.fit_together`, which fits many classifiers
+at once as one :class:`RecurrentStack`: a member learns as it would alone, in a fraction
+of the time (``benchmarks/`` has the numbers). That, more than anything, is why this is a wrapper of
 our own rather than skorch, which trains one network per ``fit``; the rest it would give
 (reshaping the wide ``signal@step`` table, a validation split, class names in and out)
 is a few lines here.
@@ -26,11 +26,10 @@ import numpy as np
 import pandas as pd
 import torch
 from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin
-from sklearn.model_selection import train_test_split
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
-from topicutils.stacked import dropout_mask, fit_together
+from topicutils.stacked import dropout_mask, fit_alone
 
 
 def sequence_column(signal: str, step: int) -> str:
@@ -215,13 +214,7 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
     def fit(self, X, y, validation_data=None):
         """Train on sequences ``X`` (wide table or 3-D array) and classes ``y``, stopping
         early on ``validation_data`` = (X, y) if given, else on a stratified share of ``X``."""
-        if validation_data is None:
-            codes = np.unique(np.asarray(y), return_inverse=True)[1]
-            fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=self.validation_fraction,
-                                                  stratify=codes, random_state=self.random_state)
-            data = to_tensor(X, self.n_steps)
-            X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
-        return fit_together([self], [(X, y, *validation_data)])[0]
+        return fit_alone(self, X, y, validation_data)
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (softmax of the output layer), in the order of ``classes_``."""

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 from sklearn.metrics import f1_score
+from sklearn.model_selection import train_test_split
 from torch import nn
 from tqdm.auto import tqdm
 
@@ -105,6 +106,18 @@ def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: in
             input_mask[j, batch, position] = masks[0]
             state_mask[j, batch, position, :state_units] = masks[1]
     return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
+
+
+def fit_alone(estimator, X, y, validation_data=None):
+    """Fit one stackable estimator, stopping early on ``validation_data`` = (X, y) if given,
+    else on a stratified share (its ``validation_fraction``) of the rows ``X``."""
+    if validation_data is None:
+        codes = np.unique(np.asarray(y), return_inverse=True)[1]
+        fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=estimator.validation_fraction,
+                                              stratify=codes, random_state=estimator.random_state)
+        data = estimator._inputs(X)
+        X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
+    return fit_together([estimator], [(X, y, *validation_data)])[0]
 
 
 def fit_together(estimators, datasets, progress: bool = False):
