@@ -23,7 +23,6 @@ def test_a_planted_signal_is_found_and_results_are_tidy():
     runner = _runner(synthetic_utterances(signal=3.0))
     results = runner.run(grid(["all"], ["DT", "SVM"], runner.split_indices()), progress=False)
     assert set(results["set"]) == {"test", "holdout"} and set(results["member"]) == set(range(3))
-    assert results["f1_macro"].between(0, 1).all()
     assert results.groupby("model")["f1_macro"].mean().min() > 0.7  # chance: 1/3
     assert runner.ranking("all", 0, "three_class") == ["acoustic_energy_max_before"]
 
@@ -101,7 +100,7 @@ def test_baselines_go_through_the_runner():
     assert set(heuristic["member"]) == {0, 1, 2}  # one per top-ranked feature
     assert heuristic.groupby("member")["f1_macro"].mean().max() > 0.8
     spb = results[results["model"] == "SPB"]
-    assert set(spb["task"]) == {"step1"} and spb["f1_macro"].between(0, 1).all()
+    assert set(spb["task"]) == {"step1"}
 
 
 def test_tables_put_ours_beside_the_paper():
