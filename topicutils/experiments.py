@@ -431,7 +431,7 @@ class ExperimentRunner:
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
             remote = list(stacked.values()) + classic
-        for cell in tqdm([c for batch in classic for c in batch], desc="feature selections", disable=not progress or not classic):
+        for cell in tqdm([c for batch in remote for c in batch], desc="feature selections", disable=not progress or not remote):
             self._select_for(cell)  # the selections the cells share, once, before the cells spread out
         for batch, tables in zip(remote, map_batches(_run_batch, shipped, remote, n_jobs=self.n_jobs, client=self.client,
                                                      progress=progress, desc="cells")):
