@@ -9,7 +9,9 @@ Each notebook is executed with papermill as ``make book`` does, into ``book/note
 with an empty experiment cache shared by the chapters (as in a fresh build) and
 ``$TOPICUTILS_PROFILE`` set, so the package's :func:`topicutils.profiling.timed` spans
 are collected. ``--render`` also times the Jupyter Book build of the executed notebooks.
-Writes ``benchmarks/results/book-<quick|full>.json`` (or ``--name``).
+Writes ``benchmarks/results/book-<quick|full>.json`` (or ``--name``): the timings and the
+run's record, every number each chapter recorded (its tables with mean, std, count and
+per seed), with the commit and the fingerprint of the computing modules.
 """
 
 from __future__ import annotations
@@ -32,18 +34,22 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     """Execute the notebooks from an empty cache; write the timings to ``path`` after every
     chapter (``"complete": false`` until the last), so a stopped profile keeps what it measured."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
+    from topicutils.experiments import code_fingerprint
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
-    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
+    report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
                   parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
                   python=platform.python_version(), complete=False, chapters={})
 
     def save(spans_file: Path) -> None:
+        # the numbers every finished chapter recorded (topicutils.results): the run's record
+        records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
+                   for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
         report.update(total_seconds=round(sum(report["chapters"].values()), 1),
-                      work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"))
+                      work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
         path.write_text(json.dumps(report, indent=2) + "\n")
 
     with tempfile.TemporaryDirectory() as scratch:

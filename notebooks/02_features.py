@@ -20,7 +20,7 @@ QUICK: bool = False  # one seed instead of five, for CI
 SEED: int = 0  # first seed of the paper's split
 N_JOBS: int = 2  # parallel jobs of the forward selection
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
-UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 N_PARTICIPANTS: int = 10  # participants drawn in the normalisation figure
 
 # %%

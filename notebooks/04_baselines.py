@@ -16,7 +16,7 @@ from topicutils.describe import rule_coverage
 from topicutils.experiments import GROUPS, Cell, grid, paper_runner
 from topicutils.models import model
 from topicutils.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
-from topicutils.tables import class_summary, score_summary, side_by_side, with_reference
+from topicutils.tables import class_summary, score_summary, side_by_side, value, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one seed, for CI
@@ -24,7 +24,7 @@ SEED: int = 0  # first seed of the paper's split
 N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
 N_JOBS: int = 2  # parallel jobs of the forward selection
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
-UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 
 # %%
 results.reset("04_baselines")
@@ -88,10 +88,24 @@ plot_score_heatmap(heuristic_summary, title="feature-based heuristic, three clas
 # %%
 results.record("04_baselines", rule_coverage=coverage, spb_per_class=with_reference(spb_classes), spb=with_reference(score_summary(spb)),
                heuristic=heuristic_summary, rankings=rankings);
+spb_summary = score_summary(spb)
+firsts = rankings[(rankings["group"] == "all") & (rankings["step"] == 1)]["feature"]
+results.glue("04_baselines", spb_test=value(spb_summary, set="test"), spb_holdout=value(spb_summary, set="holdout"),
+             spb_change_f1=value(spb_classes, set="test", **{"class": "appropriate/needed"}),
+             heuristic_test=value(heuristic_summary, group="all", set="test"),
+             heuristic_holdout=value(heuristic_summary, group="all", set="holdout"),
+             heuristic_test_paper=value(heuristic_summary, "paper_mean", group="all", set="test"),
+             first_feature=firsts.mode().iloc[0], first_feature_seeds=int((firsts == firsts.mode().iloc[0]).sum()),
+             n_seeds=len(splits));
 
 # %% [markdown]
 # ## Recap
-# - The robot's rule reads speech time and pause only; it is scored on step 1 against
-#   the same test and holdout sets as the models.
-# - The one-feature heuristics use the forward selection's top three features of each
-#   split's training rows; their thresholds are fitted on training rows only.
+# - The robot's rule, on step 1: macro F1 {glue:text}`spb_test:.2f` on the test sets and
+#   {glue:text}`spb_holdout:.2f` on the holdout sessions (F1 of *appropriate/needed*,
+#   the changes it makes: {glue:text}`spb_change_f1:.2f`). It reads speech time and pause
+#   only, which the models never see.
+# - The one-feature heuristics, three classes, all sessions: {glue:text}`heuristic_test:.2f`
+#   on the test set (paper: {glue:text}`heuristic_test_paper:.2f`) and
+#   {glue:text}`heuristic_holdout:.2f` on the holdout. The forward selection ranked
+#   {glue:text}`first_feature` first in {glue:text}`first_feature_seeds` of
+#   {glue:text}`n_seeds` seed(s); the thresholds are fitted on training rows only.

@@ -8,6 +8,13 @@
 # how urgent a change is. Here both steps are fitted on the same split, so they can also
 # be chained into one three-class decision and compared with the three-class models of
 # the previous chapters.
+#
+# Step 2 sees only the rows where a change is possible, and here our reading of the paper
+# matters: its z-score is "for each participant", from "the training set" (Sec. V-C). We
+# take a participant's statistics from all of their training utterances (no label is
+# read), not only from their few step-2 rows, whose mix of *needed* varies widely between
+# sessions; a robot, too, would normalise a speaker by all of their speech. The other
+# reading is a parameter, and both are set side by side below.
 
 # %%
 import pandas as pd
@@ -15,7 +22,7 @@ import pandas as pd
 from topicutils import results
 from topicutils.experiments import CLASSIC_MODELS, TWO_STEP, grid, paper_runner
 from topicutils.plots import plot_confusions, plot_score_heatmap, plot_scores_vs_paper
-from topicutils.tables import class_summary, confusion, score_summary, side_by_side, with_reference
+from topicutils.tables import KEYS, class_summary, confusion, score_summary, side_by_side, value, with_reference
 from topicutils.tasks import task
 
 # %% tags=["parameters"]
@@ -24,11 +31,13 @@ SEED: int = 0  # first seed of the paper's split
 N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
 N_JOBS: int = 2  # parallel jobs of the grid searches
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
-UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
+PARTICIPANT_STATS: str = "split"  # participants' statistics from all the split's training rows, or the "task"'s
 
 # %%
 results.reset("05_two_step")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN,
+                      participant_stats=PARTICIPANT_STATS)
 splits = runner.split_indices()
 
 # %% [markdown]
@@ -54,6 +63,32 @@ side_by_side(score_summary(binary), index="model", columns=["task", "set"])
 # %%
 plot_score_heatmap(with_reference(score_summary(binary)), columns="task",
                    title="two-step binary classification, all sessions: ours (paper, reference)");
+
+# %% [markdown]
+# ## Step 2: whose statistics centre a participant
+# Step 2 again, with each participant's z-score statistics from the task's training rows
+# only (the other reading of the paper), beside this chapter's setting.
+
+# %%
+other_stats = "task" if PARTICIPANT_STATS == "split" else "split"
+other_runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN,
+                            participant_stats=other_stats)
+step2 = pd.concat([binary[binary["task"] == "step2"].assign(participant_stats=PARTICIPANT_STATS),
+                   other_runner.run(grid(["all"], CLASSIC_MODELS, splits, tasks=("step2",)))
+                   .assign(participant_stats=other_stats)], ignore_index=True)
+by_stats = with_reference(score_summary(step2, by=KEYS + ["participant_stats"]))
+plot_scores_vs_paper(by_stats, facet="set", hue="participant_stats",
+                     title="step 2: participants' statistics from all their training rows (split) or step 2's (task)");
+
+# %% [markdown]
+# And both steps on the holdout session, its participants z-scored on their own
+# utterances or with the training set's statistics (as in the models chapter):
+
+# %%
+both = runner.run(grid(["all"], CLASSIC_MODELS, splits, tasks=("step1", "step2")), unseen="both", progress=False)
+by_unseen = with_reference(score_summary(both[(both["set"] == "holdout") & both["task"].isin(["step1", "step2"])],
+                                         by=KEYS + ["unseen"]))
+plot_scores_vs_paper(by_unseen, facet="task", hue="unseen", title="holdout macro F1 by how its participants are z-scored");
 
 # %% [markdown]
 # ## Table 3: per class, random forest
@@ -89,13 +124,35 @@ rf = {"RF, three classes (test)": three_class, "RF, two steps chained (test)": s
 plot_confusions({name: confusion(t[(t["model"] == "RF") & (t["set"] == "test")], classes) for name, t in rf.items()});
 
 # %%
-results.record("05_two_step", table2=with_reference(score_summary(binary)), table3=with_reference(rf_steps),
-               table5=with_reference(rf_three), chained=chained);
+table2 = with_reference(score_summary(binary))
+results.record("05_two_step", table2=table2, table3=with_reference(rf_steps), table5=with_reference(rf_three),
+               chained=chained, per_seed=score_summary(binary, by=KEYS + ["seed", "holdout_session"]),
+               step2_by_stats=by_stats[["model", "set", "participant_stats", "mean", "std"]],
+               by_unseen=by_unseen[["task", "model", "unseen", "mean", "std"]]);
+rf = dict(model="RF", group="all")
+results.glue("05_two_step",
+             rf_step1_test=value(table2, **rf, task="step1", set="test"),
+             rf_step1_test_paper=value(table2, "paper_mean", **rf, task="step1", set="test"),
+             rf_step1_holdout=value(table2, **rf, task="step1", set="holdout"),
+             rf_step1_holdout_paper=value(table2, "paper_mean", **rf, task="step1", set="holdout"),
+             spb_step1_test=value(table2, model="SPB", group="all", task="step1", set="test"),
+             rf_step2_test=value(by_stats, **rf, set="test", participant_stats=PARTICIPANT_STATS),
+             rf_step2_test_other=value(by_stats, **rf, set="test", participant_stats=other_stats),
+             rf_step2_test_paper=value(table2, "paper_mean", **rf, task="step2", set="test"),
+             stats=PARTICIPANT_STATS, other_stats=other_stats,
+             rf_chained_test=value(chained, **rf, task=TWO_STEP, set="test"),
+             rf_three_test=value(chained, **rf, task="three_class", set="test"));
 
 # %% [markdown]
 # ## Recap
-# - Step 1 is the robot's own question; Table 2 sets the models beside its rule on the
-#   same test and holdout sets.
-# - Step 2 asks how urgent a change is, from the rows where one is possible.
-# - Chaining the two steps gives a three-class decision that can be set directly beside
-#   the three-class models, per class and in its confusion matrix.
+# - Step 1, the robot's own question: the random forest scores {glue:text}`rf_step1_test:.2f`
+#   on the test set (paper: {glue:text}`rf_step1_test_paper:.2f`) and
+#   {glue:text}`rf_step1_holdout:.2f` on the holdout (paper: {glue:text}`rf_step1_holdout_paper:.2f`);
+#   the robot's speech-and-pause rule scores {glue:text}`spb_step1_test:.2f` on the same test sets.
+# - Step 2, how urgent a change is: the forest scores {glue:text}`rf_step2_test:.2f` on the
+#   test set with participants' statistics from the {glue:text}`stats` rows, and
+#   {glue:text}`rf_step2_test_other:.2f` from the {glue:text}`other_stats` rows (paper:
+#   {glue:text}`rf_step2_test_paper:.2f`).
+# - The two steps chained give the forest {glue:text}`rf_chained_test:.2f` on the three-class
+#   test set, against {glue:text}`rf_three_test:.2f` for one three-class forest; per class and
+#   in the confusion matrices above.

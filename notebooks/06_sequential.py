@@ -17,7 +17,7 @@ from topicutils import results
 from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, Cell, grid, paper_runner
 from topicutils.models import model
 from topicutils.plots import plot_learning_curves, plot_score_heatmap, plot_scores_vs_paper
-from topicutils.tables import best_params, score_summary, side_by_side, with_reference
+from topicutils.tables import KEYS, value, best_params, score_summary, side_by_side, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one grid point, few epochs and one seed, for CI
@@ -25,7 +25,7 @@ SEED: int = 0  # first seed of the paper's split
 N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
 N_JOBS: int = 2  # parallel processes of the fits (each uses one torch thread)
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
-UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 
 # %%
 results.reset("06_sequential")
@@ -35,8 +35,8 @@ splits = runner.split_indices()
 # %% [markdown]
 # ## Table 1: three classes, all six models
 # The classic models' cells come from the cache of the models chapter (or are computed
-# here if it has not run). The 45 fits of each sequence model's grid search (9 settings ×
-# 5 folds), for every seed at once, are trained together as stacked networks
+# here if it has not run). The fits of each sequence model's grid search (in the full grid
+# 9 settings × 5 folds), for every seed at once, are trained together as stacked networks
 # (`topicutils.search`), which gives the same models as fitting them one by one, in a
 # fraction of the time.
 
@@ -79,10 +79,30 @@ best_params(pd.concat([three_class, binary])[lambda t: t["model"].isin(SEQUENCE_
 
 # %%
 results.record("06_sequential", table1=table1, table2=table2,
+               per_seed=score_summary(pd.concat([three_class, binary]), by=KEYS + ["seed", "holdout_session"]),
                epochs={name: fit.n_epochs_ for name, fit in fits.items()});
+cell = dict(group="all", task="three_class")
+best = table1[(table1["group"] == "all") & (table1["set"] == "holdout")].sort_values("mean")
+results.glue("06_sequential", **{f"{m.lower()}_{where}": value(table1, **cell, model=m, set=where)
+                                 for m in ("LSTM", "GRU", "RF") for where in ("test", "holdout")},
+             **{f"{m.lower()}_{where}_paper": value(table1, "paper_mean", **cell, model=m, set=where)
+                for m in ("LSTM", "GRU") for where in ("test", "holdout")},
+             gru_step1_test=value(table2, model="GRU", group="all", task="step1", set="test"),
+             rf_step1_test=value(table2, model="RF", group="all", task="step1", set="test"),
+             best_holdout=best["model"].iloc[-1], best_holdout_f1=best["mean"].iloc[-1],
+             gru_epochs=fits["GRU"].n_epochs_);
 
 # %% [markdown]
 # ## Recap
+# - Three classes, all sessions: the GRU scores {glue:text}`gru_test:.2f` on the test set
+#   (paper: {glue:text}`gru_test_paper:.2f`) and {glue:text}`gru_holdout:.2f` on the holdout
+#   (paper: {glue:text}`gru_holdout_paper:.2f`); the LSTM {glue:text}`lstm_test:.2f` and
+#   {glue:text}`lstm_holdout:.2f` (paper: {glue:text}`lstm_test_paper:.2f`,
+#   {glue:text}`lstm_holdout_paper:.2f`), beside the random forest's {glue:text}`rf_test:.2f`
+#   and {glue:text}`rf_holdout:.2f`. The best on the holdout is the
+#   {glue:text}`best_holdout` ({glue:text}`best_holdout_f1:.2f`).
+# - Step 1: GRU {glue:text}`gru_step1_test:.2f` on the test set, RF {glue:text}`rf_step1_test:.2f`.
+#   The GRU fit shown above stopped after {glue:text}`gru_epochs` epochs.
 # - The LSTM and GRU see the 17 samples of 47 signals; their recurrent dropout is our own
 #   variational cell (`topicutils.recurrent`), as PyTorch's fused layers have none.
 # - Each fold model stops early on its validation fold, as in the paper; the grid search

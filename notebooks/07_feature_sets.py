@@ -15,9 +15,10 @@
 
 # %%
 from topicutils import results
+from topicutils.selection import selected_set_size
 from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, grid, paper_runner
 from topicutils.plots import plot_feature_sets
-from topicutils.tables import score_summary, side_by_side, with_reference
+from topicutils.tables import KEYS, value, score_summary, side_by_side, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids, one seed and a top-5 instead of a top-20 set, for CI
@@ -25,11 +26,11 @@ SEED: int = 0  # first seed of the paper's split
 N_SEEDS: int = 0  # number of seeds; 0: 5 (1 when QUICK)
 N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
 VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 sessions
-UNSEEN: str = "global"  # z-score of participants without training rows: "global" or "own"
+UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 TOP_K: int = 20  # size of the selected feature set (the paper's: 20)
 
 # %%
-top_k = min(TOP_K, 5) if QUICK else TOP_K
+top_k = selected_set_size(TOP_K, QUICK)
 feature_sets = ("acoustic", "kinect", f"top{top_k}", "all")
 results.reset("07_feature_sets")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
@@ -65,10 +66,21 @@ side_by_side(score_summary(scores[scores["task"] == "step2"]), index="model", co
 plot_feature_sets(summary);
 
 # %%
-results.record("07_feature_sets", summary=summary, top_k=top_k);
+results.record("07_feature_sets", summary=summary, top_k=top_k,
+               per_seed=score_summary(scores, by=KEYS + ["seed", "holdout_session"]));
+holdout1 = summary[(summary["task"] == "step1") & (summary["set"] == "holdout")].sort_values("mean")
+results.glue("07_feature_sets", top_k=top_k, best_step1_holdout=" with ".join(holdout1[["model", "features"]].iloc[-1]),
+             best_step1_holdout_f1=holdout1["mean"].iloc[-1],
+             **{f"rf_step1_holdout_{f}": value(summary, model="RF", task="step1", set="holdout", features=f)
+                for f in ("acoustic", "kinect", "top20", "all")});
 
 # %% [markdown]
 # ## Recap
+# - Step 1 on the holdout: the random forest scores {glue:text}`rf_step1_holdout_acoustic:.2f`
+#   with the acoustic features, {glue:text}`rf_step1_holdout_kinect:.2f` with the body
+#   features, {glue:text}`rf_step1_holdout_top20:.2f` with the {glue:text}`top_k` selected
+#   ones and {glue:text}`rf_step1_holdout_all:.2f` with all; the best pair is the
+#   {glue:text}`best_step1_holdout` features ({glue:text}`best_step1_holdout_f1:.2f`).
 # - Four feature sets × six models × both steps, on the same splits; the selected set is
 #   chosen on each split's training rows only.
 # - Tables 6 and 7 and the figure set each score beside the paper's.

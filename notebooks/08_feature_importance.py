@@ -12,8 +12,9 @@
 
 # %%
 from topicutils import results
+from topicutils.selection import selected_set_size
 from topicutils.experiments import Cell, paper_runner
-from topicutils.importance import (before_after_share, mean_abs, ranking_agreement, recurrent_shap,
+from topicutils.importance import (additivity_error, before_after_share, mean_abs, ranking_agreement, recurrent_shap,
                                    selection_curves, selection_stability, time_profile, tree_shap)
 from topicutils.models import model
 from topicutils.plots import plot_importance_bars, plot_selection_curves, plot_time_profile
@@ -29,7 +30,7 @@ TASK: str = "step1"  # task whose models are explained
 N_EXPLAINED: int = 200  # evaluation rows explained by SHAP (test and holdout sets)
 
 # %%
-top_k = min(TOP_K, 5) if QUICK else TOP_K
+top_k = selected_set_size(TOP_K, QUICK)
 results.reset("08_feature_importance")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS)
 
@@ -102,12 +103,18 @@ plot_importance_bars(gru_importance, title=f"GRU, {TASK}: mean |SHAP| per signal
 results.record("08_feature_importance", curves=curves, stability=stability, top_k=top_k,
                forest_top=forest_importance.head(20), agreement=agreement, gru_profile=profile,
                share_before=share_before.to_dict(), gru_top=gru_importance.head(20),
-               shap_additivity=float(abs(values.sum(axis=1) + expected - forest[-1].predict_proba(prepared.to_numpy())).max()));
+               shap_additivity=additivity_error(forest, values, prepared, expected));
+first = stability[stability["task"] == TASK].iloc[0]
+results.glue("08_feature_importance", first_feature=first["feature"], first_share=float(first["share"]),
+             forest_top=forest_importance.index[0], gru_top=gru_importance.index[0],
+             share_before=float(share_before.mean()), first_shap_rank=int(agreement["SHAP rank"].iloc[0]));
 
 # %% [markdown]
 # ## Recap
-# - The selection curve and its stability across seeds show how much each added feature
-#   buys and how firmly the first ones are chosen.
-# - The forest's SHAP ranking is set against the selection's order.
-# - The GRU's attribution over time says how much of the decision rests on the seconds
-#   before the end of the utterance and how much on those after it.
+# - In {glue:text}`first_share:.0%` of the seeds, the forward selection of this task put
+#   {glue:text}`first_feature` among its first three features.
+# - The forest's SHAP ranking puts {glue:text}`forest_top` first; the selection's first
+#   feature is number {glue:text}`first_shap_rank` there.
+# - The GRU's attribution: {glue:text}`share_before:.0%` of it (mean over classes) lies
+#   in the seconds before the end of the utterance, the rest after it; its most important
+#   signal is {glue:text}`gru_top`.

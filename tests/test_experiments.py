@@ -58,7 +58,7 @@ def test_a_change_of_data_or_settings_is_not_served_from_the_cache():
     first = _runner(table).run_cell(Cell("all", 0, "DT"))
     other = _runner(table.assign(acoustic_energy_max_before=table["acoustic_energy_max_before"] * -1))
     assert not other.run_cell(Cell("all", 0, "DT"))["f1_macro"].equals(first["f1_macro"])
-    assert _runner(table)._key != _runner(table, unseen="own")._key
+    assert _runner(table)._key != _runner(table, unseen="global")._key != _runner(table, participant_stats="task")._key
     relabelled = table.assign(label=table["label"].sample(frac=1, random_state=0).to_numpy())
     assert _runner(table)._key != _runner(relabelled)._key  # labels are part of the data
 
@@ -122,8 +122,11 @@ def test_paper_runner_knows_its_variants(real_data):
 def test_sequence_models_run_through_the_same_runner():
     table = synthetic_utterances(signal=3.0)
     runner = _runner(table, sequences=synthetic_sequences(table))
-    results = runner.run_cell(Cell("all", 0, "GRU"))
+    results = runner.run([Cell("all", 0, "GRU")], progress=False)
     assert set(results["set"]) == {"test", "holdout"} and len(results) == 2 * 3
+    both = runner.run_cell(Cell("all", 0, "GRU"), "both")  # the holdout's participants scored both ways
+    assert both.groupby("set")["unseen"].apply(lambda u: tuple(sorted(u.dropna()))).to_dict() == \
+        {"holdout": ("global", "global", "global", "own", "own", "own"), "test": ()}
     assert results["f1_macro"].mean() > 0.6
     assert runner.columns("acoustic", "sequence")[0] == "acoustic_jitterLocal_sma3nz@00"
 
@@ -156,3 +159,24 @@ def test_comments_and_docstrings_do_not_change_the_cache_key():
     source = 'def f(x):\n    """Say what."""\n    return x + 1  # a comment\n'
     assert experiments._code(source) == experiments._code('def f(x):\n    return x + 1\n')
     assert experiments._code(source) != experiments._code('def f(x):\n    return x + 2\n')
+
+
+@pytest.mark.parametrize("stats", ["split", "task"])
+def test_step2_participants_are_centred_on_the_splits_training_rows_only(stats):
+    table = synthetic_utterances()
+    runner = _runner(table, participant_stats=stats)
+    columns = runner.columns("all")
+    view, X, _ = runner.task_data("all", 0, "step2", columns)
+    scaling = runner.scaling("all", 0, "step2", X)
+    whole = runner.splits("all")[0]
+    if stats == "task":
+        assert scaling["context"] is None
+    else:  # every training row of the split outside step 2, and no evaluated row
+        context = set(X.index.get_indexer(scaling["context"].index))
+        assert context == set(whole.train) - set(view.train) and len(context) > 0
+        assert not context & {p for positions in whole.evaluate.values() for p in positions}
+        assert set(runner.rows("all")["label"].iloc[sorted(context)].astype(str)) == {"not appropriate"}
+    held = set(X["participant"].iloc[whole.evaluate["holdout"]])  # all of their rows, of every class
+    assert set(scaling["unseen_rows"]["participant"]) == held
+    assert len(scaling["unseen_rows"]) == X["participant"].isin(held).sum()
+    assert runner.scaling("all", 0, "three_class", X)["context"] is None  # the task has every row

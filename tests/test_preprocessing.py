@@ -75,3 +75,38 @@ def test_scaler_follows_scikit_learn_conventions():
     assert clone(scaler).get_params() == scaler.get_params()
     fitted = scaler.fit(_frame())
     assert list(fitted.get_feature_names_out()) == ["x"]
+
+
+def test_context_rows_count_in_the_statistics_and_are_not_returned():
+    frame = _frame()
+    fitted, context = frame.iloc[::4], frame.drop(index=frame.index[::4])
+    scaler = ParticipantScaler(context=context).fit(fitted)
+    pd.testing.assert_series_equal(scaler.participant_mean_["x"], frame.groupby("participant")["x"].mean(),
+                                   check_names=False)
+    assert len(scaler.transform(fitted)) == len(fitted)
+    with pytest.raises(ValueError, match="context rows lack the columns \\['x'\\]"):
+        ParticipantScaler(context=context.drop(columns="x")).fit(fitted)
+
+
+def test_unseen_participants_own_statistics_can_come_from_all_their_rows():
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    evaluated = new.iloc[:10]  # e.g. a class-balanced share of the holdout participant's rows
+    out = ParticipantScaler(unseen_rows=new).fit(train).transform(evaluated)
+    np.testing.assert_allclose(out["x"], (evaluated["x"] - new["x"].mean()) / new["x"].std(ddof=0))
+    alone = ParticipantScaler().fit(train).transform(evaluated)  # without them: the evaluated rows' own
+    assert alone["x"].mean() == pytest.approx(0, abs=1e-12) and not np.allclose(alone["x"], out["x"])
+
+
+def test_unseen_as_switches_every_scaler_of_a_fitted_pipeline_and_restores_it():
+    from topicutils.preprocessing import participant_scalers, unseen_as
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    pipe = make_preprocessor(["x"]).fit(train)
+    own = pipe.transform(new)
+    with unseen_as([pipe], "global"):
+        assert [s.unseen for s in participant_scalers(pipe)] == ["global"]
+        global_ = pipe.transform(new)
+    assert [s.unseen for s in participant_scalers(pipe)] == ["own"]
+    assert not np.allclose(own["x"], global_["x"])
+    np.testing.assert_allclose(pipe.transform(new)["x"], own["x"])

@@ -49,9 +49,29 @@ def test_no_row_is_in_two_sets_and_every_row_outside_the_holdout_is_used(rows, s
 
 
 def test_splits_are_deterministic_per_seed_and_differ_between_seeds(rows, splits):
-    again = PaperSplit(n_repeats=5).split_once(rows, splits[2].seed)
+    again = PaperSplit(n_repeats=5).split_once(rows, splits[2].seed, splits[2].info["holdout_session"])
     np.testing.assert_array_equal(again.train, splits[2].train)
-    assert len({s.info["holdout_session"] for s in splits}) > 1 or not np.array_equal(splits[0].train, splits[1].train)
+    assert not np.array_equal(splits[0].train, splits[1].train)
+
+
+def test_the_seeds_of_a_run_hold_out_distinct_sessions(rows, splits):
+    held = [s.info["holdout_session"] for s in splits]
+    eligible = PaperSplit().eligible_sessions(rows)
+    assert len(set(held)) == min(len(held), len(eligible)) and not splits[0].info["holdouts_repeat"]
+    # independent draws (the first version) held out one session twice in five seeds
+    independent = PaperSplit(n_repeats=5, distinct_holdouts=False).holdout_sessions(rows)
+    assert len(set(independent)) < 5
+    cycled = PaperSplit(n_repeats=len(eligible) + 1).holdout_sessions(rows)
+    assert sorted(set(cycled)) == eligible and cycled[-1] == cycled[0]
+    assert list(PaperSplit(n_repeats=len(eligible) + 1).split(rows))[0].info["holdouts_repeat"]
+
+
+def test_a_holdout_that_cannot_be_balanced_is_refused(rows):
+    splitter = PaperSplit(min_holdout_per_class=5)
+    counts = rows.groupby("session")["label"].value_counts().unstack(fill_value=0)
+    lacking = counts.index[(counts < 5).any(axis=1)][0]
+    with pytest.raises(ValueError, match=str(lacking)):
+        splitter.split_once(rows, 0, lacking)
 
 
 def test_holdout_candidates_have_every_class(rows):

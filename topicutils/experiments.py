@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from imblearn.pipeline import Pipeline
+from sklearn.base import BaseEstimator
 from sklearn.metrics import confusion_matrix, f1_score
 from sklearn.model_selection import StratifiedKFold
 from tqdm.auto import tqdm
@@ -44,7 +45,7 @@ from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
 from topicutils.models import ModelSpec, model
 from topicutils.paths import cache_dir
-from topicutils.preprocessing import make_preprocessor, preprocessing_steps
+from topicutils.preprocessing import make_preprocessor, preprocessing_steps, unseen_as
 from topicutils.recurrent import SequenceScaler, sequence_column, wide_sequences
 from topicutils.search import FoldGridSearchCV, fit_searches
 from topicutils.sequences import load_sequences
@@ -63,6 +64,8 @@ VARIANTS = {"paper": PAPER_VARIANT, "public": {}}
 CLASSIC_MODELS = ("DT", "RF", "SVM", "MLP")
 SEQUENCE_MODELS = ("LSTM", "GRU")
 GROUPS = ("2-person", "3-person", "all")
+#: How participants without training rows are z-scored (:mod:`topicutils.preprocessing`).
+UNSEEN = ("own", "global")
 
 
 @dataclass(frozen=True)
@@ -134,8 +137,15 @@ class ExperimentRunner:
     n_select : int
         Features ranked by forward selection per split and task (the balancing uses the
         first, the feature-based heuristic the first three).
-    unseen : {"global", "own"}
-        How to z-score participants without training rows (:mod:`topicutils.preprocessing`).
+    unseen : {"own", "global"}
+        How to z-score participants without training rows (:mod:`topicutils.preprocessing`):
+        with their own statistics, from all their utterances in the data (label-free), or
+        the training set's. Evaluation sets with such participants are scored both ways:
+        :meth:`run` returns the rows of this setting, ``run(..., unseen=other)`` the other's.
+    participant_stats : {"split", "task"}
+        Rows a training participant's statistics come from: all the split's training rows
+        (no label is read, so step 2's participants are centred on all their speech, not
+        only on their *appropriate*/*needed* utterances), or the task's training rows only.
     min_std : float or None
         Columns below this training std are float noise and set to 0 (None: keep).
     n_jobs : int
@@ -153,11 +163,16 @@ class ExperimentRunner:
     """
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
-                 cv: int = 5, unseen: str = "global", min_std: float | None = 1e-6, n_jobs: int | None = None,
+                 cv: int = 5, unseen: str = "own", participant_stats: str = "split", min_std: float | None = 1e-6,
+                 n_jobs: int | None = None,
                  use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None, client=None):
         self.utterances = utterances.reset_index(drop=True)
         self.splitter = splitter if splitter is not None else PaperSplit()
+        if unseen not in UNSEEN or participant_stats not in ("split", "task"):
+            raise ValueError(f"unseen must be one of {UNSEEN} (not {unseen!r}) and participant_stats 'split' or "
+                             f"'task' (not {participant_stats!r})")
         self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
+        self.participant_stats = participant_stats
         self.n_jobs, self.use_cache, self.client = n_jobs, use_cache, client
         self._splits: dict[str, list[Split]] = {}
         self._rows: dict[str, pd.DataFrame] = {}
@@ -169,7 +184,7 @@ class ExperimentRunner:
         if sequences is not None:
             data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
         self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
-                         unseen=unseen, min_std=min_std, code=code_fingerprint())
+                         unseen=unseen, participant_stats=participant_stats, min_std=min_std, code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
     def rows(self, group: str) -> pd.DataFrame:
@@ -195,6 +210,15 @@ class ExperimentRunner:
             self._splits[group] = list(self.splitter.split(self.rows(group)))
         return self._splits[group]
 
+    def holdout_table(self, groups=GROUPS) -> pd.DataFrame:
+        """Which session each seed held out, per group, with how many sessions could be
+        drawn and whether the run had to hold some out twice."""
+        eligible = getattr(self.splitter, "eligible_sessions", None)
+        return pd.DataFrame([dict(group=g, seed=s.seed, holdout_session=s.info.get("holdout_session"),
+                                  eligible=len(eligible(self.rows(g))) if eligible else np.nan,
+                                  repeated=bool(s.info.get("holdouts_repeat", False)))
+                             for g in groups for s in self.splits(g)])
+
     def task_data(self, group: str, split: int, task_name: str, columns: list[str]):
         """Return ``(split for the task, X, y)``: X has ``columns`` and the participant."""
         rows = self.rows(group)
@@ -205,6 +229,19 @@ class ExperimentRunner:
         if wide:
             X = pd.concat([self.sequence_table().loc[rows["utterance_row"], wide].set_axis(rows.index), X], axis=1)
         return view, X, y.reindex(rows.index)
+
+    def scaling(self, group: str, split: int, task_name: str, X: pd.DataFrame) -> dict:
+        """The preprocessing's settings for a split and task, as :func:`make_preprocessor`
+        takes them: the runner's, the label-free ``context`` rows of the split's training
+        set outside the task (with ``participant_stats="split"``) and, for participants
+        without training rows, all their rows (``unseen_rows``)."""
+        whole, view = self.splits(group)[split], self.splits(group)[split].for_task(self.rows(group)["label"], task(task_name))
+        outside = np.setdiff1d(whole.train, view.train)
+        trained = set(X["participant"].iloc[whole.train])
+        unseen_rows = X[~X["participant"].isin(trained)]
+        return dict(unseen=self.unseen, min_std=self.min_std,
+                    context=X.iloc[outside] if self.participant_stats == "split" and len(outside) else None,
+                    unseen_rows=unseen_rows if len(unseen_rows) else None)
 
     # -- caching ---------------------------------------------------------------------
     def _cache_path(self, kind: str, key: dict) -> Path:
@@ -233,7 +270,7 @@ class ExperimentRunner:
         if len(stored["steps"]) < n and not stored["complete"]:
             columns = self.columns(features)
             view, X, y = self.task_data(group, split, task_name, columns)
-            prepared = make_preprocessor(columns, unseen=self.unseen, min_std=self.min_std).fit_transform(X.iloc[view.train])
+            prepared = make_preprocessor(columns, **self.scaling(group, split, task_name, X)).fit_transform(X.iloc[view.train])
             with timed("forward selection", group=group, task=task_name, steps=n - len(stored["steps"])):
                 steps = forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv, random_state=view.seed,
                                           n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS))
@@ -295,7 +332,7 @@ class ExperimentRunner:
         columns = self.columns("all")
         for task_name in tasks:
             view, X, y = self.task_data(group, split, task_name, columns)
-            train = make_preprocessor(columns, unseen=self.unseen, min_std=self.min_std).fit_transform(X.iloc[view.train])
+            train = make_preprocessor(columns, **self.scaling(group, split, task_name, X)).fit_transform(X.iloc[view.train])
             balancer = make_balancer(self.ranking(group, split, task_name)[0], random_state=view.seed)
             _, balanced = balancer.fit_resample(train, y.iloc[view.train].astype(str))
             sets = {"train": y.iloc[view.train].astype(str), "train, balanced": balanced,
@@ -306,12 +343,15 @@ class ExperimentRunner:
         return pd.DataFrame(rows)
 
     # -- fitting ---------------------------------------------------------------------
-    def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str, seed: int) -> Pipeline:
-        """The model's full pipeline: preprocessing, balancing, the model."""
+    def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str, seed: int, scaling: dict | None = None
+                 ) -> Pipeline:
+        """The model's full pipeline: preprocessing (with the settings of :meth:`scaling`;
+        default: the runner's alone), balancing, the model."""
+        scaling = scaling or dict(unseen=self.unseen, min_std=self.min_std)
         if spec.inputs == "sequence":
-            scaling = [("scale", SequenceScaler(len(SEQUENCE_OFFSETS), unseen=self.unseen, min_std=self.min_std))]
+            scaling = [("scale", SequenceScaler(len(SEQUENCE_OFFSETS), **scaling))]
         else:
-            scaling = preprocessing_steps(columns, unseen=self.unseen, min_std=self.min_std)
+            scaling = preprocessing_steps(columns, **scaling)
         return Pipeline(scaling + [
             ("balance", make_balancer(balance_on, random_state=seed)),
             ("model", spec.make(seed)),
@@ -325,10 +365,11 @@ class ExperimentRunner:
         if spec.kind == "rule":
             return [spec.make(view.seed).fit(X_train, y_train)], {}, np.nan
         balance_on = self.balance_feature(cell, task_name)
+        scaling = self.scaling(cell.group, cell.split, task_name, X)
         if spec.kind == "heuristic":
             ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
-            fitted = [self.pipeline(spec, columns, balance_on, view.seed).set_params(model__feature=f).fit(X_train, y_train)
-                      for f in ranking[:3]]
+            fitted = [self.pipeline(spec, columns, balance_on, view.seed, scaling).set_params(model__feature=f)
+                      .fit(X_train, y_train) for f in ranking[:3]]
             return fitted, {"features": ranking[:3]}, np.nan
         if spec.stacked:
             key = (cell, task_name)
@@ -337,7 +378,7 @@ class ExperimentRunner:
                 self.search_stacked([key[0]], progress=False)
             search = self._searched[key][0]
             return search.best_estimators_, search.best_params_, float(search.best_score_)
-        pipe = self.pipeline(spec, columns, balance_on, view.seed)
+        pipe = self.pipeline(spec, columns, balance_on, view.seed, scaling)
         folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
         search = FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
         return search.best_estimators_, search.best_params_, float(search.best_score_)
@@ -353,7 +394,8 @@ class ExperimentRunner:
             for task_name in (t for t in cell.tasks if t in spec.tasks):
                 columns = self.cell_columns(cell, task_name, spec.inputs)
                 view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
-                pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name), view.seed)
+                pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name), view.seed,
+                                     self.scaling(cell.group, cell.split, task_name, X))
                 folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
                 searches.append(FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds))
                 data.append((X.iloc[view.train], y.iloc[view.train].astype(str)))
@@ -363,9 +405,18 @@ class ExperimentRunner:
         share = (time.perf_counter() - start) / max(len(keys), 1)  # wall time, shared out evenly
         self._searched.update({key: (search, share) for key, search in zip(keys, searches)})
 
-    def run_cell(self, cell: Cell) -> pd.DataFrame:
-        """Run (or read from the cache) one cell; return its tidy results."""
-        return pd.DataFrame(self._cached("cell", asdict(cell), lambda: self._compute_cell(cell)))
+    def run_cell(self, cell: Cell, unseen: str | None = None) -> pd.DataFrame:
+        """Run (or read from the cache) one cell; return its tidy results (``unseen`` as
+        :meth:`run` takes it; ``"both"``: every row)."""
+        return self._chosen(pd.DataFrame(self._cached("cell", asdict(cell), lambda: self._compute_cell(cell))), unseen)
+
+    def _chosen(self, results: pd.DataFrame, unseen: str | None) -> pd.DataFrame:
+        """The rows of a setting of ``unseen`` (default the runner's; ``"both"``: all)."""
+        if unseen == "both" or results.empty:
+            return results
+        if (unseen or self.unseen) not in UNSEEN:
+            raise ValueError(f"unseen must be one of {UNSEEN} or 'both', not {unseen!r}")
+        return results[results["unseen"].isna() | (results["unseen"] == (unseen or self.unseen))].reset_index(drop=True)
 
     def _compute_cell(self, cell: Cell) -> list[dict]:
         spec = model(cell.model)
@@ -390,18 +441,25 @@ class ExperimentRunner:
         columns = list(dict.fromkeys(c for t in used for c in self.cell_columns(cell, t, inputs)))
         view, X, y = self.task_data(cell.group, cell.split, scored_task, columns)
         classes = task(scored_task).classes
+        trained = set(X["participant"].iloc[self.splits(cell.group)[cell.split].train])
         rows = []
         for set_name, positions in view.evaluate.items():
             y_true = y.iloc[positions].astype(str).to_numpy()
+            new = not set(X["participant"].iloc[positions]) <= trained
             for i, member in enumerate(members):
-                rows.append(dict(group=cell.group, model=cell.model, task=task_name, features=cell.features,
-                                 split=cell.split, seed=view.seed, holdout_session=view.info.get("holdout_session"),
-                                 member=i, set=set_name, **score_rows(y_true, member.predict(X.iloc[positions]), classes),
-                                 **extra))
+                for unseen in (UNSEEN if new else (None,)):  # scored both ways where the setting matters
+                    with unseen_as(member, unseen or self.unseen):
+                        predicted = member.predict(X.iloc[positions])
+                    rows.append(dict(group=cell.group, model=cell.model, task=task_name, features=cell.features,
+                                     split=cell.split, seed=view.seed, holdout_session=view.info.get("holdout_session"),
+                                     member=i, set=set_name, unseen=unseen, **score_rows(y_true, predicted, classes),
+                                     **extra))
         return rows
 
-    def run(self, cells: list[Cell], *, progress: bool = True) -> pd.DataFrame:
-        """Run every cell (cached ones are read back) and return all results in one table.
+    def run(self, cells: list[Cell], *, progress: bool = True, unseen: str | None = None) -> pd.DataFrame:
+        """Run every cell (cached ones are read back) and return all results in one table:
+        on evaluation sets with participants unseen in training, the rows of the runner's
+        ``unseen`` setting, or of the one given (``"both"``: every row, column ``unseen``).
 
         Cells not cached yet are computed in batches (:mod:`topicutils.backends`): the
         cells of one torch network (LSTM, GRU, MLP), group and feature set together (the
@@ -426,7 +484,7 @@ class ExperimentRunner:
         if self.client is None:
             for batch in tqdm(list(stacked.values()), desc="stacked networks", disable=not progress or not stacked):
                 self.search_stacked(batch, progress=False)
-                finished.update({c: self.run_cell(c) for c in batch})  # cached at once: a stopped run keeps the batch
+                finished.update({c: self.run_cell(c, "both") for c in batch})  # cached at once: a stopped run keeps it
             remote, shipped = classic, self.worker()
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
@@ -436,8 +494,8 @@ class ExperimentRunner:
         for batch, tables in zip(remote, map_batches(_run_batch, shipped, remote, n_jobs=self.n_jobs, client=self.client,
                                                      progress=progress, desc="cells")):
             finished.update(zip(batch, tables))
-        parts = [finished[c] if c in finished else self.run_cell(c) for c in cells]
-        return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+        parts = [finished[c] if c in finished else self.run_cell(c, "both") for c in cells]
+        return self._chosen(pd.concat(parts, ignore_index=True), unseen) if parts else pd.DataFrame()
 
     def _done(self, cell: Cell) -> bool:
         """Whether a cell's results can be read back without computing."""
@@ -473,10 +531,10 @@ def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame
     worker = runner.worker()
     if model(cells[0].model).stacked:
         worker.search_stacked(cells, progress=False)
-    return [worker.run_cell(c) for c in cells]
+    return [worker.run_cell(c, "both") for c in cells]
 
 
-class TwoStepDecision:
+class TwoStepDecision(BaseEstimator):
     """Chain the two binary steps into one three-class decision: step 1 says whether a
     change is not appropriate; if not, step 2 says whether it is appropriate or needed."""
 

@@ -59,6 +59,12 @@ def tree_shap(pipeline, X: pd.DataFrame) -> tuple[np.ndarray, pd.DataFrame, floa
     return values, prepared, explainer.expected_value
 
 
+def additivity_error(pipeline, values: np.ndarray, prepared: pd.DataFrame, expected) -> float:
+    """The largest gap between the model's probabilities and the SHAP values summed with
+    the expected value (SHAP's local accuracy: about 0 for exact tree SHAP)."""
+    return float(np.abs(values.sum(axis=1) + expected - pipeline[-1].predict_proba(prepared.to_numpy())).max())
+
+
 def recurrent_shap(pipeline, background: pd.DataFrame, X: pd.DataFrame, random_state: int = 0) -> tuple[np.ndarray, list[str]]:
     """SHAP values (expected gradients) of a fitted recurrent pipeline on rows ``X``, with
     ``background`` rows as the reference: rows × steps × signals × classes, and the signals."""

@@ -166,18 +166,22 @@ def plot_score_heatmap(summary: pd.DataFrame, index: str = "model", columns: str
     return fig
 
 
-def plot_scores_vs_paper(summary: pd.DataFrame, y: str = "model", facet: str = "group") -> plt.Figure:
+def plot_scores_vs_paper(summary: pd.DataFrame, y: str = "model", facet: str = "group", hue: str = "set",
+                         title: str = "") -> plt.Figure:
     """Dots with error bars (mean ± std) of our macro F1 per model, with the paper's as
-    hollow diamonds, one panel per value of ``facet``; test and holdout in two colours."""
+    hollow diamonds, one panel per value of ``facet``, one colour per value of ``hue``
+    (by default test and holdout)."""
     panels = summary[facet].unique()
     fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 0.45 * summary[y].nunique() + 1.5),
                              sharex=True, sharey=True, squeeze=False)
-    colors = {"test": "#4C72B0", "holdout": "#DD8452"}
+    values = list(summary[hue].unique())
+    colors = {"test": "#4C72B0", "holdout": "#DD8452"} if hue == "set" else dict(zip(values, sns.color_palette("Set2")))
     levels = list(summary[y].unique())
     for ax, panel in zip(axes[0], panels):
         part = summary[summary[facet] == panel]
-        for k, (name, rows) in enumerate(part.groupby("set", sort=False)):
-            pos = np.array([levels.index(v) for v in rows[y]]) + (k - 0.5) * 0.25
+        for name, rows in part.groupby(hue, sort=False):
+            k = values.index(name)
+            pos = np.array([levels.index(v) for v in rows[y]]) + (k - (len(values) - 1) / 2) * 0.25
             ax.errorbar(rows["mean"], pos, xerr=rows["std"].fillna(0), fmt="o", color=colors.get(name), label=f"ours, {name}")
             ax.plot(rows["paper_mean"], pos, "D", mfc="none", color=colors.get(name), label=f"paper, {name}")
         ax.set(yticks=range(len(levels)), yticklabels=levels, title=str(panel), xlabel="macro F1")
@@ -185,6 +189,8 @@ def plot_scores_vs_paper(summary: pd.DataFrame, y: str = "model", facet: str = "
     axes[0][0].invert_yaxis()
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, frameon=False, fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
     sns.despine(fig)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig

@@ -4,13 +4,22 @@ The paper z-scores every feature per participant and then min–max scales it to
 with the normalisation parameters computed on the training set only (Hadjiantonis et al.,
 2024, Sec. V-C). :class:`ParticipantScaler` does the first stage: it learns each
 participant's mean and standard deviation from the training rows. Participants who have
-no training row (those of the holdout session) get the training set's overall statistics
-by default (``unseen="global"``); ``unseen="own"`` instead uses the statistics of their
-own rows at transform time, which uses no label but does look at the evaluated rows (a
-robot could compute it online over a session).
+no training row (those of the holdout session) get the statistics of their own rows at
+transform time by default (``unseen="own"``), or the training set's overall statistics
+(``unseen="global"``). ``"own"`` uses no label but does look at the evaluated rows (a
+robot could compute it online over a session). The paper z-scores "for each participant"
+(Sec. V-C), which only ``"own"`` does for a holdout session's participants, so it is the
+runner's default.
+
+A participant's statistics may also draw on label-free ``context`` rows: for step 2, whose
+training rows are only a participant's *appropriate*/*needed* utterances, the runner passes
+the split's other training rows, so that a participant is centred on all their speech in
+the training set (never on an evaluated row).
 """
 
 from __future__ import annotations
+
+from contextlib import contextmanager
 
 import numpy as np
 import pandas as pd
@@ -37,13 +46,24 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
         Columns whose overall training std is below this are float noise (the dataset's
         ``kinect_spine_x*``); they are returned as 0 rather than blown up to unit
         variance. None scales every column (the paper's behaviour).
+    context : DataFrame or None
+        More rows (the same columns and ``group``, no labels) whose values count in the
+        statistics learnt by ``fit``, beside the rows fitted; they are never transformed.
+    unseen_rows : DataFrame or None
+        With ``unseen="own"``: rows (no labels) whose statistics z-score a participant
+        absent from the training rows, e.g. all of a holdout participant's utterances
+        when only a class-balanced share of them is evaluated; a participant not in them
+        gets the statistics of their rows in the data transformed.
     """
 
-    def __init__(self, columns=None, group="participant", unseen="global", min_std=1e-6):
+    def __init__(self, columns=None, group="participant", unseen="own", min_std=1e-6, context=None,
+                 unseen_rows=None):
         self.columns = columns
         self.group = group
         self.unseen = unseen
         self.min_std = min_std
+        self.context = context
+        self.unseen_rows = unseen_rows
 
     def _check(self, X) -> list[str]:
         if not isinstance(X, pd.DataFrame) or self.group not in X.columns:
@@ -56,14 +76,25 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
             raise ValueError(f"columns {missing} are not in the data")
         return columns
 
+    def _extra(self, name: str, columns: list[str]) -> pd.DataFrame:
+        """The rows of parameter ``name``, with ``columns`` and the group column."""
+        rows = getattr(self, name)
+        missing = [c for c in columns + [self.group] if c not in rows.columns]
+        if missing:
+            raise ValueError(f"the {name} rows lack the columns {missing}")
+        return rows[columns + [self.group]]
+
     @staticmethod
     def _stats(values: pd.DataFrame, groups: pd.Series) -> tuple[pd.DataFrame, pd.DataFrame]:
         grouped = values.groupby(groups.to_numpy())
         return grouped.mean(), grouped.std(ddof=0)
 
     def fit(self, X, y=None):
-        """Learn the overall and per-participant mean and std of the training rows."""
+        """Learn the overall and per-participant mean and std of the training rows (and of
+        the ``context`` rows, if any)."""
         columns = self._check(X)
+        if self.context is not None and len(self.context):
+            X = pd.concat([X[columns + [self.group]], self._extra("context", columns)], ignore_index=True)
         values = X[columns].astype(float)
         self.feature_names_in_ = np.asarray(columns, dtype=object)
         self.n_features_in_ = len(columns)
@@ -80,6 +111,11 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
         unseen = ~pd.Index(groups).isin(self.participant_mean_.index)
         if unseen.any() and self.unseen == "own":
             own_mean, own_std = self._stats(values[unseen], X.loc[unseen, self.group])
+            if self.unseen_rows is not None and len(self.unseen_rows):
+                given = self._extra("unseen_rows", list(values.columns))
+                given_mean, given_std = self._stats(given[values.columns].astype(float), given[self.group])
+                known = given_mean.index.intersection(own_mean.index)
+                own_mean.loc[known], own_std.loc[known] = given_mean.loc[known], given_std.loc[known]
             mean.iloc[unseen] = own_mean.reindex(groups[unseen]).to_numpy()
             std.iloc[unseen] = own_std.reindex(groups[unseen]).to_numpy()
         mean = mean.fillna(self.mean_)
@@ -104,19 +140,23 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
         return self.feature_names_in_.copy()
 
 
-def preprocessing_steps(columns: list[str], *, unseen: str = "global", min_std: float | None = 1e-6) -> list:
-    """Return the paper's preprocessing as pipeline steps: per-participant z-score, median
-    imputation of the few missing values, min–max scaling to [−1, 1]."""
+def preprocessing_steps(columns: list[str], *, unseen: str = "own", min_std: float | None = 1e-6, context=None,
+                        unseen_rows=None) -> list:
+    """Return the paper's preprocessing as pipeline steps: per-participant z-score (see
+    :class:`ParticipantScaler` for ``context`` and ``unseen_rows``), median imputation of
+    the few missing values, min–max scaling to [−1, 1]."""
     return [
-        ("zscore", ParticipantScaler(columns=columns, unseen=unseen, min_std=min_std)),
+        ("zscore", ParticipantScaler(columns=columns, unseen=unseen, min_std=min_std, context=context,
+                                     unseen_rows=unseen_rows)),
         ("impute", SimpleImputer(strategy="median", keep_empty_features=True)),
         ("minmax", MinMaxScaler(feature_range=(-1, 1))),
     ]
 
 
-def make_preprocessor(columns: list[str], *, unseen: str = "global", min_std: float | None = 1e-6) -> Pipeline:
-    """Return the preprocessing as one pipeline with pandas output, fitted on training rows only."""
-    return Pipeline(preprocessing_steps(columns, unseen=unseen, min_std=min_std)).set_output(transform="pandas")
+def make_preprocessor(columns: list[str], **settings) -> Pipeline:
+    """Return the preprocessing as one pipeline with pandas output, fitted on training rows
+    only; ``settings`` as :func:`preprocessing_steps` takes them."""
+    return Pipeline(preprocessing_steps(columns, **settings)).set_output(transform="pandas")
 
 
 def preprocessing_stages(X: pd.DataFrame, columns: list[str], **settings) -> dict[str, pd.DataFrame]:
@@ -129,3 +169,33 @@ def preprocessing_stages(X: pd.DataFrame, columns: list[str], **settings) -> dic
         if name != "impute":
             stages[names[name]] = current
     return stages
+
+
+def participant_scalers(estimator):
+    """Every :class:`ParticipantScaler` inside a (fitted) estimator: its steps, parameters
+    and fitted attributes that are estimators, searched through."""
+    if isinstance(estimator, ParticipantScaler):
+        yield estimator
+    elif isinstance(estimator, (list, tuple)):
+        for part in estimator:
+            yield from participant_scalers(part)
+    elif isinstance(estimator, BaseEstimator):
+        for value in vars(estimator).values():
+            if isinstance(value, (BaseEstimator, list, tuple)):
+                yield from participant_scalers(value)
+
+
+@contextmanager
+def unseen_as(estimator, unseen: str):
+    """Within the block, every :class:`ParticipantScaler` of ``estimator`` z-scores
+    participants without training rows as ``unseen`` says (no refit: the setting only
+    matters when transforming)."""
+    scalers = list(participant_scalers(estimator))
+    before = [s.unseen for s in scalers]
+    for scaler in scalers:
+        scaler.unseen = unseen
+    try:
+        yield estimator
+    finally:
+        for scaler, value in zip(scalers, before):
+            scaler.unseen = value

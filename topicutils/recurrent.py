@@ -256,15 +256,19 @@ class SequenceScaler(TransformerMixin, BaseEstimator):
     shape of a signal over the 4 s survives), fitted on training rows only.
 
     Works on a wide table of ``signal@step`` columns plus ``group``; other columns (e.g.
-    an aggregated feature the balancing needs) are passed through unchanged.
+    an aggregated feature the balancing needs) are passed through unchanged. ``context``
+    and ``unseen_rows`` are wide rows, as :class:`topicutils.preprocessing.ParticipantScaler`
+    takes them.
     """
 
-    def __init__(self, n_steps: int = 17, group: str = "participant", unseen: str = "global",
-                 min_std: float | None = 1e-6):
+    def __init__(self, n_steps: int = 17, group: str = "participant", unseen: str = "own",
+                 min_std: float | None = 1e-6, context=None, unseen_rows=None):
         self.n_steps = n_steps
         self.group = group
         self.unseen = unseen
         self.min_std = min_std
+        self.context = context
+        self.unseen_rows = unseen_rows
 
     def _long(self, X: pd.DataFrame) -> pd.DataFrame:
         """One row per utterance and step, one column per signal, with the participant."""
@@ -279,7 +283,9 @@ class SequenceScaler(TransformerMixin, BaseEstimator):
 
         self.signals_ = list(dict.fromkeys(c.split("@")[0] for c in X.columns if "@" in c))
         self.passthrough_ = [c for c in X.columns if "@" not in c and c != self.group]  # e.g. for balancing
-        self.preprocessor_ = make_preprocessor(self.signals_, unseen=self.unseen, min_std=self.min_std)
+        extra = {name: None if rows is None or not len(rows) else self._long(rows)
+                 for name, rows in (("context", self.context), ("unseen_rows", self.unseen_rows))}
+        self.preprocessor_ = make_preprocessor(self.signals_, unseen=self.unseen, min_std=self.min_std, **extra)
         self.preprocessor_.fit(self._long(X))
         return self
 

@@ -1,7 +1,8 @@
 """The numbers each notebook reports, recorded as one JSON file per notebook.
 
 Notebooks call :func:`record`; the tests and the book's summary call :func:`read`, so that
-both see exactly the figures that the last run computed.
+both see exactly the figures that the last run computed. :func:`glue` also hands numbers
+to the book's prose (MyST's ``{glue:text}`` role), so that a recap states what its run found.
 """
 
 from __future__ import annotations
@@ -63,3 +64,20 @@ def read(notebook: str) -> dict[str, Any]:
 def reset(notebook: str) -> None:
     """Forget what a notebook recorded before, so that a run starts from nothing."""
     path_for(notebook).unlink(missing_ok=True)
+
+
+def glue(notebook: str, **numbers: Any) -> dict[str, Any]:
+    """Record ``numbers`` (plain numbers or strings) under the notebook's ``recap`` and glue
+    each by name for the prose of the book (``{glue:text}`name:.2f```); return them."""
+    from myst_nb import glue as myst_glue
+
+    plain = {name: _plain(value) if isinstance(value, (np.generic, np.ndarray)) else value
+             for name, value in numbers.items()}
+    bad = [name for name, value in plain.items() if not isinstance(value, (int, float, str))]
+    if bad:
+        raise TypeError(f"glue numbers or strings only; {bad} are neither")
+    recap = read(notebook).get("recap", {}) if path_for(notebook).is_file() else {}
+    record(notebook, recap={**recap, **plain})
+    for name, value in plain.items():
+        myst_glue(name, value, display=False)
+    return plain

@@ -25,6 +25,12 @@ from sklearn.model_selection import StratifiedKFold
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
+def selected_set_size(top_k: int, quick: bool) -> int:
+    """The size of the selected feature set a chapter uses: ``top_k`` (the paper's 20), at
+    most 5 in the quick variant (each step of a selection costs a CV per feature)."""
+    return min(top_k, 5) if quick else top_k
+
+
 #: Columns of a selection's table: the step, the feature it added, the CV score after it.
 SELECTION_COLUMNS = ["step", "feature", "score"]
 

@@ -9,7 +9,9 @@ over sessions, for evaluation on unseen groups.
 The paper's protocol (Hadjiantonis et al., 2024, Sec. V-B), per seed:
 
 1. one whole session, drawn at random, is the **holdout** set, balanced by randomly
-   undersampling its larger classes;
+   undersampling its larger classes (the seeds of one run hold out distinct sessions, as
+   long as there are enough: the paper does not say how it drew them, and independent
+   draws would repeat sessions, so that a mean over seeds stands for fewer groups);
 2. the **test** set draws, from the other sessions, for each class a number of rows equal
    to 20 % of the size of the smallest class there;
 3. the rest is the **training** set (balanced later, inside each fit: :mod:`topicutils.sampling`).
@@ -80,29 +82,55 @@ class PaperSplit:
         Only sessions with at least this many rows of every class may be the holdout
         (several sessions have no *needed* at all; a holdout without a class cannot be
         balanced). The paper does not say how it handled this.
+    distinct_holdouts : bool
+        The seeds hold out distinct sessions, in an order drawn from ``random_state``
+        (repeating only once every eligible session has been held out); False draws each
+        seed's holdout independently, as a first version of this code did.
     """
 
     def __init__(self, n_repeats: int = 5, random_state: int = 0, test_fraction: float = 0.2,
-                 min_holdout_per_class: int = 5):
+                 min_holdout_per_class: int = 5, distinct_holdouts: bool = True):
         self.n_repeats = n_repeats
         self.random_state = random_state
         self.test_fraction = test_fraction
         self.min_holdout_per_class = min_holdout_per_class
+        self.distinct_holdouts = distinct_holdouts
 
     def eligible_sessions(self, rows: pd.DataFrame) -> list[str]:
         """Sessions that may be drawn as the holdout."""
         counts = rows.groupby("session")["label"].value_counts().unstack(fill_value=0)
         return sorted(counts.index[(counts >= self.min_holdout_per_class).all(axis=1)])
 
-    def split_once(self, rows: pd.DataFrame, seed: int) -> Split:
-        """Draw one split of ``rows`` (utterances with ``session`` and ``label``)."""
-        rng = np.random.default_rng(seed)
-        labels = rows["label"].astype(str).to_numpy()
-        sessions = rows["session"].to_numpy()
+    def _eligible(self, rows: pd.DataFrame) -> list[str]:
         eligible = self.eligible_sessions(rows)
         if not eligible:
             raise ValueError(f"no session has {self.min_holdout_per_class} rows of every class to be the holdout")
-        holdout_session = eligible[rng.integers(len(eligible))]
+        return eligible
+
+    def holdout_sessions(self, rows: pd.DataFrame) -> list[str]:
+        """The session each seed of the run holds out, in seed order."""
+        eligible = self._eligible(rows)
+        if not self.distinct_holdouts:
+            return [eligible[np.random.default_rng(seed).integers(len(eligible))] for seed in self.seeds()]
+        order = np.random.default_rng(self.random_state).permutation(eligible)
+        return [str(order[i % len(order)]) for i in range(self.n_repeats)]
+
+    def seeds(self) -> range:
+        """The seeds of the run."""
+        return range(self.random_state, self.random_state + self.n_repeats)
+
+    def split_once(self, rows: pd.DataFrame, seed: int, holdout_session: str | None = None) -> Split:
+        """Draw one split of ``rows`` (utterances with ``session`` and ``label``), holding
+        out ``holdout_session`` (default: one drawn from ``seed``)."""
+        rng = np.random.default_rng(seed)
+        labels = rows["label"].astype(str).to_numpy()
+        sessions = rows["session"].to_numpy()
+        eligible = self._eligible(rows)
+        if holdout_session is None:
+            holdout_session = eligible[rng.integers(len(eligible))]
+        elif holdout_session not in eligible:
+            raise ValueError(f"session {holdout_session!r} cannot be the holdout: it lacks "
+                             f"{self.min_holdout_per_class} rows of some class (eligible: {eligible})")
         in_holdout = sessions == holdout_session
         holdout = _undersample(np.flatnonzero(in_holdout), labels[in_holdout], rng)
         rest = np.flatnonzero(~in_holdout)
@@ -114,9 +142,13 @@ class PaperSplit:
                      info={"holdout_session": holdout_session, "test_per_class": n_test})
 
     def split(self, rows: pd.DataFrame) -> Iterator[Split]:
-        """Yield one split per seed."""
-        for seed in range(self.random_state, self.random_state + self.n_repeats):
-            yield self.split_once(rows, seed)
+        """Yield one split per seed; ``info["holdouts_repeat"]`` says whether the run has
+        more seeds than eligible sessions, so that some are held out twice."""
+        sessions = self.holdout_sessions(rows)
+        repeat = len(set(sessions)) < len(sessions)
+        for seed, session in zip(self.seeds(), sessions):
+            split = self.split_once(rows, seed, session)
+            yield replace(split, info={**split.info, "holdouts_repeat": repeat})
 
 
 class SessionSplit:

@@ -75,3 +75,14 @@ def best_params(results: pd.DataFrame) -> pd.DataFrame:
     """The setting each grid search chose, per model, task, group and seed."""
     chosen = results.drop_duplicates(["task", "group", "model", "features", "seed"])
     return chosen[["task", "group", "model", "seed", "best_params", "cv_f1", "fit_seconds"]].reset_index(drop=True)
+
+
+def value(summary: pd.DataFrame, column: str = "mean", **keys) -> float:
+    """The one value of ``column`` in the summary row that matches ``keys`` (e.g.
+    ``model="RF", set="holdout"``); an error if none or several rows match."""
+    rows = summary
+    for key, wanted in keys.items():
+        rows = rows[rows[key] == wanted]
+    if len(rows) != 1:
+        raise KeyError(f"{len(rows)} rows of the summary match {keys}, not one")
+    return float(rows[column].iloc[0])
