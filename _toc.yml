@@ -3,6 +3,9 @@
 format: jb-book
 root: book/intro
 parts:
+  - caption: At a glance
+    chapters:
+      - file: book/notebooks/00_reproduction
   - caption: The paper's sections
     chapters:
       - file: book/notebooks/01_data

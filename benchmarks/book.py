@@ -28,20 +28,24 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
+#: The chapter that reads a run's record (the book's front page): run last, on this run's record.
+GLANCE = "00_reproduction"
 
 
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None) -> dict:
-    """Execute the notebooks from an empty cache; write the timings to ``path`` after every
-    chapter (``"complete": false`` until the last), so a stopped profile keeps what it measured."""
+    """Execute the notebooks from an empty cache; write the timings and records to ``path``
+    after every chapter (``"complete": false`` until every computing chapter has run), so a
+    stopped profile keeps what it measured. The front page, which reads a run's record,
+    runs last, on this run's."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
-    from topicutils.experiments import code_fingerprint
+    from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
-    report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs,
-                  parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
+    report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(),
+                  date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
                   python=platform.python_version(), complete=False, chapters={})
 
     def save(spans_file: Path) -> None:
@@ -57,9 +61,14 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         spans = scratch / "profile.jsonl"
         os.environ.update(TOPICUTILS_CACHE=str(scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(spans)})
-        for source in sources:
+        glance = [s for s in sources if s.stem == GLANCE]  # it reads the record: it runs last, on this run's
+        for source in [s for s in sources if s.stem != GLANCE] + glance:
+            if source.stem == GLANCE:
+                report["complete"] = only is None  # every chapter that computes has run
+                save(spans)
             start = time.perf_counter()
-            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters)
+            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb",
+                             parameters | ({"RECORD": str(path)} if source.stem == GLANCE else {}))
             report["chapters"][source.stem] = round(time.perf_counter() - start, 1)
             print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
             save(spans)
@@ -68,7 +77,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
             subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
                             "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
             report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
-        report["complete"] = True
+        report["complete"] = only is None
         save(spans)
     return report
 

@@ -81,7 +81,7 @@ def inference(n_jobs: int, repeats: int = 300) -> dict:
     for name in CLASSIC_MODELS + SEQUENCE_MODELS + ("heuristic",):
         view, X, _ = runner.task_data("all", 0, "three_class", runner.columns("all", model(name).inputs))
         one = X.iloc[view.evaluate["test"][:1]]
-        member = runner.members(model(name), Cell("all", 0, name), "three_class")[0][0]
+        member = runner.fitted(Cell("all", 0, name), "three_class").members[0]
         seconds = []
         for _ in range(repeats):
             start = time.perf_counter()

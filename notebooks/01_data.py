@@ -16,7 +16,6 @@
 # what the paper reports.
 
 # %%
-from IPython.display import display
 
 from topicutils import results
 from topicutils.dataset import PAPER_VARIANT, load_utterances

@@ -40,7 +40,7 @@ COMPARE_PUBLIC: bool = True  # also run all sessions on the other data variant
 
 # %%
 results.reset("03_models")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 models = CLASSIC_MODELS + ("heuristic",)
 
 # %% [markdown]
@@ -107,7 +107,7 @@ best_params(scores[scores["model"] != "heuristic"]).head(12)
 variant_scores = {VARIANT: scores[(scores["group"] == "all") & scores["model"].isin(CLASSIC_MODELS)]}
 if COMPARE_PUBLIC:
     other = "public" if VARIANT == "paper" else "paper"
-    other_runner = paper_runner(other, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+    other_runner = paper_runner(other, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
     variant_scores[other] = other_runner.run(grid(["all"], CLASSIC_MODELS, other_runner.split_indices()))
 comparison = variant_summary(variant_scores)
 plot_scores_vs_paper(comparison, facet="variant");

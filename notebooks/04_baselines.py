@@ -14,7 +14,6 @@
 from topicutils import results
 from topicutils.describe import rule_coverage
 from topicutils.experiments import GROUPS, Cell, grid, paper_runner
-from topicutils.models import model
 from topicutils.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
 from topicutils.tables import class_summary, score_summary, side_by_side, value, with_reference
 
@@ -28,7 +27,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 
 # %%
 results.reset("04_baselines")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 splits = runner.split_indices()
 
 # %% [markdown]
@@ -69,7 +68,7 @@ rankings.pivot(index=["group", "seed"], columns="step", values="feature")
 # in the training rows, the two thresholds and the class of each interval.
 
 # %%
-members, _, _ = runner.members(model("heuristic"), Cell("all", 0, "heuristic"), "three_class")
+members = runner.fitted(Cell("all", 0, "heuristic"), "three_class").members
 view, X, y = runner.task_data("all", 0, "three_class", runner.columns("all"))
 plot_heuristics(members, X.iloc[view.train], y.iloc[view.train]);
 

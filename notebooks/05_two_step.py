@@ -36,7 +36,7 @@ PARTICIPANT_STATS: str = "split"  # participants' statistics from all the split'
 
 # %%
 results.reset("05_two_step")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN,
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN,
                       participant_stats=PARTICIPANT_STATS)
 splits = runner.split_indices()
 
@@ -71,7 +71,7 @@ plot_score_heatmap(with_reference(score_summary(binary)), columns="task",
 
 # %%
 other_stats = "task" if PARTICIPANT_STATS == "split" else "split"
-other_runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN,
+other_runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN,
                             participant_stats=other_stats)
 step2 = pd.concat([binary[binary["task"] == "step2"].assign(participant_stats=PARTICIPANT_STATS),
                    other_runner.run(grid(["all"], CLASSIC_MODELS, splits, tasks=("step2",)))

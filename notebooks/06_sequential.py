@@ -15,7 +15,6 @@ import pandas as pd
 
 from topicutils import results
 from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, Cell, grid, paper_runner
-from topicutils.models import model
 from topicutils.plots import plot_learning_curves, plot_score_heatmap, plot_scores_vs_paper
 from topicutils.tables import KEYS, value, best_params, score_summary, side_by_side, with_reference
 
@@ -29,7 +28,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 
 # %%
 results.reset("06_sequential")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 splits = runner.split_indices()
 
 # %% [markdown]
@@ -56,7 +55,7 @@ plot_scores_vs_paper(table1);
 # split (the fits of Table 1 above, all sessions):
 
 # %%
-fits = {name: runner.members(model(name), Cell("all", 0, name), "three_class")[0][0][-1] for name in SEQUENCE_MODELS}
+fits = {name: runner.fitted(Cell("all", 0, name), "three_class").members[0][-1] for name in SEQUENCE_MODELS}
 plot_learning_curves({name: fit.history_ for name, fit in fits.items()});
 
 # %% [markdown]

@@ -18,7 +18,7 @@ from topicutils import results
 from topicutils.selection import selected_set_size
 from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, grid, paper_runner
 from topicutils.plots import plot_feature_sets
-from topicutils.tables import KEYS, value, score_summary, side_by_side, with_reference
+from topicutils.tables import KEYS, as_paper_feature_sets, value, score_summary, side_by_side, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids, one seed and a top-5 instead of a top-20 set, for CI
@@ -33,7 +33,7 @@ TOP_K: int = 20  # size of the selected feature set (the paper's: 20)
 top_k = selected_set_size(TOP_K, QUICK)
 feature_sets = ("acoustic", "kinect", f"top{top_k}", "all")
 results.reset("07_feature_sets")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS, unseen=UNSEEN)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 
 # %% [markdown]
 # ## Running every model on every set
@@ -42,7 +42,7 @@ runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, 
 scores = runner.run(grid(["all"], CLASSIC_MODELS + SEQUENCE_MODELS, runner.split_indices(), tasks=("step1", "step2"),
                          features=feature_sets))
 scores = scores[scores["task"].isin(["step1", "step2"])]
-summary = with_reference(score_summary(scores.replace({"features": {f"top{top_k}": "top20"}})))
+summary = with_reference(score_summary(as_paper_feature_sets(scores, top_k)))
 
 # %% [markdown]
 # ## Table 6: *not appropriate* vs *appropriate/needed*

@@ -16,7 +16,6 @@ from topicutils.selection import selected_set_size
 from topicutils.experiments import Cell, paper_runner
 from topicutils.importance import (additivity_error, before_after_share, mean_abs, ranking_agreement, recurrent_shap,
                                    selection_curves, selection_stability, time_profile, tree_shap)
-from topicutils.models import model
 from topicutils.plots import plot_importance_bars, plot_selection_curves, plot_time_profile
 
 # %% tags=["parameters"]
@@ -32,7 +31,7 @@ N_EXPLAINED: int = 200  # evaluation rows explained by SHAP (test and holdout se
 # %%
 top_k = selected_set_size(TOP_K, QUICK)
 results.reset("08_feature_importance")
-runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS or None, n_jobs=N_JOBS)
+runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS)
 
 # %% [markdown]
 # ## The selection curve
@@ -59,7 +58,7 @@ stability
 
 # %%
 cell = Cell("all", 0, "RF", (TASK,))
-forest = runner.members(model("RF"), cell, TASK)[0][0]
+forest = runner.fitted(cell, TASK).members[0]
 view, X, y = runner.task_data("all", 0, TASK, runner.columns("all"))
 explained = X.iloc[list(view.evaluate["test"]) + list(view.evaluate["holdout"])].iloc[:N_EXPLAINED]
 values, prepared, expected = tree_shap(forest, explained)
@@ -80,7 +79,7 @@ agreement
 # shows whether the decisive information lies before or after the end of the utterance.
 
 # %%
-gru = runner.members(model("GRU"), Cell("all", 0, "GRU", (TASK,)), TASK)[0][0]
+gru = runner.fitted(Cell("all", 0, "GRU", (TASK,)), TASK).members[0]
 gview, gX, _ = runner.task_data("all", 0, TASK, runner.columns("all", "sequence"))
 background = gX.iloc[gview.train].sample(min(100, len(gview.train)), random_state=SEED)
 g_explained = gX.loc[explained.index]

@@ -84,7 +84,7 @@ def synthetic_sequences(table, signal: float = 3.0):
     import numpy as np
 
     from topicutils.features import SEQUENCE_SIGNALS
-    from topicutils.recurrent import wide_sequences
+    from topicutils.sequences import wide_sequences
 
     values = np.random.default_rng(0).normal(size=(len(table), 17, len(SEQUENCE_SIGNALS)))
     codes = table["label"].cat.codes.to_numpy()

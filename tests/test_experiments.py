@@ -77,7 +77,7 @@ def test_selection_and_scalers_see_training_rows_only(monkeypatch):
     runner.ranking("all", 0, "three_class")
     evaluated = set(np.concatenate(list(view.evaluate.values())))
     assert seen["rows"] == set(view.train) and not seen["rows"] & evaluated
-    members, _, _ = runner.members(experiments.model("DT"), Cell("all", 0, "DT"), "three_class")
+    members = runner.fitted(Cell("all", 0, "DT"), "three_class").members
     for member in members:
         participants = set(member.named_steps["zscore"].participant_mean_.index)
         assert participants <= set(X.iloc[view.train]["participant"])
@@ -142,23 +142,6 @@ def test_any_grouped_splitter_plugs_in():
     results = runner.run(grid(["all"], ["DT"], runner.split_indices()), progress=False)
     assert set(results["set"]) == {"holdout"} and results["holdout_session"].nunique() == 4
     assert (results.groupby("split")["n"].first() == table.groupby("session").size().to_numpy()).all()  # unbalanced
-
-
-def test_the_cache_key_covers_every_module_the_runner_computes_with():
-    import subprocess
-    import sys
-
-    loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments; "
-                             "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
-                            capture_output=True, text=True, check=True).stdout.split()
-    # where (files, processes, a cluster) and how long, not what
-    assert set(loaded) - {"paths", "backends", "profiling"} == set(experiments.COMPUTING_MODULES)
-
-
-def test_comments_and_docstrings_do_not_change_the_cache_key():
-    source = 'def f(x):\n    """Say what."""\n    return x + 1  # a comment\n'
-    assert experiments._code(source) == experiments._code('def f(x):\n    return x + 1\n')
-    assert experiments._code(source) != experiments._code('def f(x):\n    return x + 2\n')
 
 
 @pytest.mark.parametrize("stats", ["split", "task"])

@@ -7,8 +7,7 @@ from topicutils.experiments import Cell, ExperimentRunner
 from topicutils.features import SEQUENCE_SIGNALS
 from topicutils.importance import (before_after_share, mean_abs, ranking_agreement, recurrent_shap,
                                    selection_stability, time_profile, tree_shap)
-from topicutils.models import model
-from topicutils.recurrent import wide_sequences
+from topicutils.sequences import wide_sequences
 from topicutils.splits import PaperSplit
 
 
@@ -23,7 +22,7 @@ def runner():
 
 
 def test_tree_shap_adds_up_to_the_forests_probabilities_and_finds_the_planted_feature(runner):
-    forest = runner.members(model("RF"), Cell("all", 0, "RF"), "three_class")[0][0]
+    forest = runner.fitted(Cell("all", 0, "RF"), "three_class").members[0]
     view, X, _ = runner.task_data("all", 0, "three_class", runner.columns("all"))
     rows = X.iloc[view.evaluate["test"]]
     values, prepared, expected = tree_shap(forest, rows)
@@ -36,7 +35,7 @@ def test_tree_shap_adds_up_to_the_forests_probabilities_and_finds_the_planted_fe
 
 
 def test_recurrent_shap_spreads_over_time_where_the_signal_is(runner):
-    gru = runner.members(model("GRU"), Cell("all", 0, "GRU"), "three_class")[0][0]
+    gru = runner.fitted(Cell("all", 0, "GRU"), "three_class").members[0]
     view, X, _ = runner.task_data("all", 0, "three_class", runner.columns("all", "sequence"))
     values, signals = recurrent_shap(gru, X.iloc[view.train[:40]], X.iloc[view.evaluate["test"]])
     assert values.shape == (len(view.evaluate["test"]), 17, len(SEQUENCE_SIGNALS), 3)

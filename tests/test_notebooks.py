@@ -21,7 +21,7 @@ REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 
 
 def test_there_are_notebooks():
-    assert [s.stem for s in SOURCES] == ["01_data", "02_features", "03_models", "04_baselines", "05_two_step",
+    assert [s.stem for s in SOURCES] == ["00_reproduction", "01_data", "02_features", "03_models", "04_baselines", "05_two_step",
                                          "06_sequential", "07_feature_sets", "08_feature_importance"]
 
 
@@ -53,7 +53,6 @@ def check_01_data(recorded, data_dir):
     assert recorded["sequence_shape"] == [len(public), 17, 47]
     groups = {g["group_size"]: g for g in recorded["groups"]}
     assert groups[3]["paper variant/utterances"] == (paper["group_size"] == 3).sum() == 930
-    assert groups[3]["paper (reference)/utterances"] == 930
     assert groups["all"]["public data/sessions"] == 26
     assert sum(c["total"] for c in recorded["class_counts"]) == len(public)
     assert recorded["sessions_without_needed"] == 3
@@ -82,12 +81,20 @@ def check_03_models(recorded, data_dir):
     rf = table[(table["model"] == "RF") & (table["group"] == "all") & (table["set"] == "test")]
     assert rf["mean"].item() > 0.4  # above the 1/3 of chance
     assert set(_records(recorded, "variant_comparison")["variant"]) == {"paper", "public"}
+    holdouts = _records(recorded, "holdouts")
+    assert sorted(holdouts["group"]) == sorted(GROUPS) and (holdouts["eligible"] > 1).all()
+    by_unseen = _records(recorded, "by_unseen")  # the same models, both normalisations of the holdout
+    assert by_unseen.groupby(["group", "model"])["unseen"].apply(set).eq({"own", "global"}).all()
+    recap = recorded["recap"]
+    assert recap["rf_holdout"] == recap["rf_holdout_own"] != recap["rf_holdout_global"]  # the default is "own"
 
 
 def check_04_baselines(recorded, data_dir):
     spb = _records(recorded, "spb_per_class")
     assert set(spb["class"]) == {"not appropriate", "appropriate/needed"} and set(spb["set"]) == {"test", "holdout"}
     assert spb.loc[spb["set"] == "test", "paper_mean"].notna().all()
+    test = spb[spb["set"] == "test"].set_index("class")["mean"]  # the rule rarely changes topic: as in the paper,
+    assert test["not appropriate"] > test["appropriate/needed"] + 0.2  # it is good at "no" and poor at "change"
     rankings = _records(recorded, "rankings")
     assert rankings.groupby(["group", "seed"])["feature"].nunique().eq(3).all() and set(rankings["group"]) == set(GROUPS)
     assert rankings["feature"].isin(FEATURE_COLUMNS).all()
@@ -98,8 +105,10 @@ def check_05_two_step(recorded, data_dir):
     table2 = _records(recorded, "table2")
     assert set(zip(table2["task"], table2["model"])) == {(t, m) for t in ("step1", "step2") for m in CLASSIC_MODELS} | {
         ("step1", "SPB")}
-    rf = table2[(table2["model"] == "RF") & (table2["task"] == "step1") & (table2["set"] == "test")]
-    assert rf["mean"].item() > 0.6  # the paper: 0.74; chance: 0.5
+    step1 = table2[(table2["task"] == "step1") & (table2["set"] == "test")].set_index("model")["mean"]
+    assert step1["RF"] > 0.6 and step1["RF"] > step1["SPB"] + 0.1  # the paper: 0.74 against the robot's rule's 0.54
+    step2 = _records(recorded, "step2_by_stats").query("model == 'RF' and set == 'test'").set_index("participant_stats")
+    assert set(step2.index) == {"split", "task"} and step2.loc["split", "mean"] > 0.55  # chance: 0.5
     assert set(_records(recorded, "table3")["class"]) == {"not appropriate", "appropriate/needed", "appropriate", "needed"}
     assert set(_records(recorded, "table5")["class"]) == {"not appropriate", "appropriate", "needed"}
     assert set(_records(recorded, "chained")["task"]) == {"two_step", "three_class"}
@@ -110,9 +119,12 @@ def check_06_sequential(recorded, data_dir):
     models = set(CLASSIC_MODELS + SEQUENCE_MODELS)
     assert set(table1["model"]) == models and set(table1["group"]) == set(GROUPS)
     assert set(zip(table2["task"], table2["model"])) == {(t, m) for t in ("step1", "step2") for m in models}
-    gru = table2[(table2["model"] == "GRU") & (table2["task"] == "step1") & (table2["set"] == "test")]
-    assert gru["mean"].item() > 0.6  # the paper: 0.75; chance: 0.5
-    assert all(epochs >= 1 for epochs in recorded["epochs"].values())
+    step1 = table2[(table2["task"] == "step1") & (table2["set"] == "test")].set_index("model")["mean"]
+    assert step1["GRU"] > 0.6 and step1["LSTM"] > 0.6  # the paper: 0.75 and 0.74; chance: 0.5
+    three = table1[(table1["group"] == "all") & (table1["set"] == "test")].set_index("model")["mean"]
+    assert three["GRU"] > 0.4 and three["LSTM"] > 0.4  # chance: 1/3
+    # early stopping: a fit ends after `patience` (10) epochs without progress, or at the quick grid's 30
+    assert all(11 <= epochs <= 30 for epochs in recorded["epochs"].values())
 
 
 def check_07_feature_sets(recorded, data_dir):
@@ -120,18 +132,27 @@ def check_07_feature_sets(recorded, data_dir):
     assert set(summary["features"]) == {"acoustic", "kinect", "top20", "all"}
     assert set(summary["model"]) == set(CLASSIC_MODELS + SEQUENCE_MODELS) and set(summary["task"]) == {"step1", "step2"}
     assert summary["paper_mean"].notna().all() and recorded["top_k"] == 5
+    rf = summary[(summary["model"] == "RF") & (summary["task"] == "step1") & (summary["set"] == "test")]
+    assert (rf.set_index("features")["mean"] > 0.55).all()  # every feature set above chance (0.5)
 
 
 def check_08_feature_importance(recorded, data_dir):
     curves = _records(recorded, "curves")
     assert curves.groupby(["task", "seed"])["step"].max().eq(recorded["top_k"]).all()
     assert recorded["shap_additivity"] < 1e-6  # SHAP values add up to the forest's probabilities
-    shares = recorded["share_before"]
-    assert all(0 <= v <= 1 for v in shares.values())
+    # most of the GRU's attribution lies after the utterance's end (the pause): well below
+    # the 8 of 17 steps before it that a flat, uninformative profile would give
+    assert all(v < 8 / 17 for v in recorded["share_before"].values())
     assert len(_records(recorded, "gru_profile")) == 17
 
 
-CHECKS = {"01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
+def check_00_reproduction(recorded, data_dir):
+    recap = recorded["recap"]
+    assert recap["have"] == recap["cells"] > 100  # the committed full run has every published cell
+    assert recap["seeds"] == 5 and abs(recap["test_difference"]) < 0.05  # on the test sets, close to the paper
+
+
+CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
           "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
           "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance}
 

@@ -7,9 +7,10 @@ import pytest
 import torch
 from sklearn.base import clone
 
-from topicutils.recurrent import (RecurrentClassifier, RecurrentStack, SequenceScaler, VariationalRecurrent,
-                                  sequence_column, to_tensor, wide_sequences)
-from topicutils.stacked import _MaskedAdam, fit_together
+from topicutils.preprocessing import SequenceScaler
+from topicutils.recurrent import RecurrentClassifier, RecurrentStack, VariationalRecurrent, to_tensor
+from topicutils.sequences import sequence_column, wide_sequences
+from topicutils.stacked import _MaskedAdam, dropout_mask, fit_together
 
 
 def _planted(n=400, steps=17, signals=3, seed=0):
@@ -41,28 +42,23 @@ def test_output_shape_and_both_cells():
         VariationalRecurrent(4, 8, 3, "rnn")
 
 
-def test_dropout_masks_are_per_sequence_active_in_training_and_off_in_eval():
-    module = VariationalRecurrent(4, 8, 2, "gru", dropout=0.5, recurrent_dropout=0.5)
+def test_dropout_masks_are_inverted_and_one_per_sequence():
+    mask = dropout_mask((64, 4), 0.5, torch.Generator().manual_seed(0))
+    assert set(mask.unique().tolist()) == {0.0, 2.0} and mask.shape == (64, 4)
+    assert torch.equal(dropout_mask((64, 4), 0.0), torch.ones(64, 4))
+    module = VariationalRecurrent(4, 8, 2, "gru").eval()
     x = torch.ones(64, 17, 4)
-    module.eval()
-    assert torch.equal(module(x), module(x))  # no randomness in evaluation
-    module.train()
-    torch.manual_seed(0)
-    first = module(x)
-    assert not torch.allclose(first, module(x))  # new masks at every call in training
-    mask = module._mask(x[:, 0], 0.5)
-    assert set(mask.unique().tolist()) <= {0.0, 2.0} and mask.shape == (64, 4)  # inverted dropout, one per sequence
-    module.eval()
-    assert torch.equal(module._mask(x[:, 0], 0.5), torch.ones(64, 4))
+    assert torch.equal(module(x), module(x))  # a fitted network draws no masks
 
 
-def test_recurrent_dropout_reaches_the_state_not_only_the_inputs():
-    module = VariationalRecurrent(4, 8, 2, "lstm", dropout=0.0, recurrent_dropout=0.9).train()
-    x = torch.randn(32, 17, 4)
-    torch.manual_seed(1)
-    a = module(x)
-    torch.manual_seed(2)
-    assert not torch.allclose(a, module(x))  # only the recurrent masks differ
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_recurrent_dropout_reaches_the_state_not_only_the_inputs(cell):
+    stack = RecurrentStack(4, [8], 2, cell, [torch.Generator().manual_seed(0)])
+    x = torch.randn(1, 32, 17, 4)
+    keep_inputs = torch.ones(1, 32, 4)
+    state = dropout_mask((1, 32, 8), 0.9, torch.Generator().manual_seed(1))
+    assert torch.equal(stack(x, keep_inputs, torch.ones(1, 32, 8)), stack(x))
+    assert not torch.allclose(stack(x, keep_inputs, state), stack(x))  # only the recurrent mask differs
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])

@@ -15,7 +15,7 @@ from conftest import synthetic_sequences, synthetic_utterances
 from topicutils import search as search_module
 from topicutils.experiments import Cell, ExperimentRunner, grid
 from topicutils.models import model
-from topicutils.recurrent import SequenceScaler
+from topicutils.preprocessing import SequenceScaler
 from topicutils.search import FoldGridSearchCV, fit_searches
 from topicutils.splits import PaperSplit
 

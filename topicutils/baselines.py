@@ -15,7 +15,9 @@ from itertools import product
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils import check_consistent_length, column_or_1d
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
 
@@ -63,16 +65,27 @@ class ThresholdHeuristic(ClassifierMixin, BaseEstimator):
         self.feature = feature
         self.n_thresholds = n_thresholds
 
-    def _values(self, X) -> np.ndarray:
-        if isinstance(X, pd.DataFrame):
-            return (X.iloc[:, self.feature] if isinstance(self.feature, int) else X[self.feature]).to_numpy(float)
-        return np.asarray(X, dtype=float)[:, self.feature]
+    def _values(self, X, reset: bool) -> np.ndarray:
+        """The feature's values, the rows checked (finite, dense, 2-D) as scikit-learn does."""
+        X = validate_data(self, X, reset=reset)
+        if isinstance(self.feature, str):
+            names = list(getattr(self, "feature_names_in_", []))
+            if self.feature not in names:
+                raise ValueError(f"feature {self.feature!r} is not a column of the data; fit on a table that has it")
+            return X[:, names.index(self.feature)]
+        return X[:, self.feature]
 
     def fit(self, X, y):
-        values, labels = self._values(X), np.asarray(y)
+        """Choose the thresholds and the class of each interval on the training rows."""
+        check_consistent_length(X, y)
+        labels = column_or_1d(y, warn=True)
+        check_classification_targets(labels)
+        values = self._values(X, reset=True)
         self.classes_, codes = np.unique(labels, return_inverse=True)
         k = len(self.classes_)
-        if not 2 <= k <= 3:
+        if k < 2:
+            raise ValueError(f"the training rows have one class only ({self.classes_[0]!r}): ThresholdHeuristic needs 2 or 3")
+        if k > 3:
             raise ValueError(f"ThresholdHeuristic maps three intervals to classes: it needs 2 or 3 classes, "
                              f"got {k} ({list(self.classes_)})")
         candidates = np.unique(np.nanquantile(values, np.linspace(0, 1, self.n_thresholds)))
@@ -94,7 +107,8 @@ class ThresholdHeuristic(ClassifierMixin, BaseEstimator):
         return self
 
     def predict(self, X) -> np.ndarray:
+        """The class of the interval each row's feature value falls in."""
         check_is_fitted(self)
-        values = self._values(X)
+        values = self._values(X, reset=False)
         interval = np.where(values < self.thresholds_[0], 0, np.where(values < self.thresholds_[1], 1, 2))
         return self.interval_classes_[interval]

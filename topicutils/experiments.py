@@ -16,56 +16,61 @@ hands it the cells of every split at once. Baselines go through the same path
 (:class:`topicutils.models.ModelSpec` says how each is scored).
 
 The result of a cell is a tidy table, one row per fold model ("member") and evaluation
-set, with macro and per-class F1, the confusion matrix, the chosen parameters and the fit
-time. Cells are cached on disk (atomically written, keyed by the data, the settings and
-the computing modules' source code), so an interrupted run loses nothing and a rerun reuses them.
+set (scored by :mod:`topicutils.evaluate`), with macro and per-class F1, the confusion
+matrix, the chosen parameters and the fit time. Cells are cached on disk (atomically
+written, keyed by the data, the settings and the computing modules' code:
+:mod:`topicutils.cache`), so an interrupted run loses nothing and a rerun reuses them.
 """
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import json
-import os
 import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
+import joblib
 import numpy as np
 import pandas as pd
 from imblearn.pipeline import Pipeline
-from sklearn.base import BaseEstimator
-from sklearn.metrics import confusion_matrix, f1_score
 from sklearn.model_selection import StratifiedKFold
 from tqdm.auto import tqdm
 
 from topicutils.backends import client_from_env, map_batches
+from topicutils.cache import atomic_json, atomic_write, code_fingerprint
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
-from topicutils.models import ModelSpec, model
+from topicutils.models import CLASSIC_MODELS, SEQUENCE_MODELS, ModelSpec, model  # noqa: F401 (the chapters' lists)
 from topicutils.paths import cache_dir
-from topicutils.preprocessing import make_preprocessor, preprocessing_steps, unseen_as
-from topicutils.recurrent import SequenceScaler, sequence_column, wide_sequences
+from topicutils.evaluate import UNSEEN, TwoStepDecision, score_members
+from topicutils.preprocessing import SequenceScaler, make_preprocessor, preprocessing_steps
 from topicutils.search import FoldGridSearchCV, fit_searches
-from topicutils.sequences import load_sequences
+from topicutils.sequences import load_sequences, sequence_column, wide_sequences
 from topicutils.profiling import timed
 from topicutils.sampling import make_balancer
 from topicutils.selection import SELECTION_COLUMNS, forward_selection
 from topicutils.splits import PaperSplit, Split
-from topicutils.tasks import NOT_APPROPRIATE, select_group, task
+from topicutils.tasks import GROUPS as GROUP_SIZES
+from topicutils.tasks import select_group, task
 
 #: Columns that the rule baseline reads (never model features).
 RULE_COLUMNS = ["amount_speech", "duration_pause"]
 TWO_STEP = "two_step"
 #: Data variants: the paper's (25 sessions, complete rows) and the whole public release.
 VARIANTS = {"paper": PAPER_VARIANT, "public": {}}
-#: The paper's models of Tables 1 and 2 that are fitted (the baselines are separate).
-CLASSIC_MODELS = ("DT", "RF", "SVM", "MLP")
-SEQUENCE_MODELS = ("LSTM", "GRU")
-GROUPS = ("2-person", "3-person", "all")
-#: How participants without training rows are z-scored (:mod:`topicutils.preprocessing`).
-UNSEEN = ("own", "global")
+#: The groups of sessions, by name (:data:`topicutils.tasks.GROUPS` gives their sizes).
+GROUPS = tuple(GROUP_SIZES)
+
+
+class Fitted(NamedTuple):
+    """A model fitted for one task of a cell."""
+
+    members: list  # the best setting's fold models (a heuristic: one per feature; the rule: one)
+    params: dict  # the setting the grid search chose
+    cv_score: float  # its mean CV macro F1 (NaN where nothing is tuned)
 
 
 @dataclass(frozen=True)
@@ -81,46 +86,6 @@ class Cell:
 
 def _fingerprint(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:24]
-
-
-#: Modules whose code decides what a cell computes (presentation modules are left out, so
-#: that a change to a plot or a table does not throw the computed cells away).
-COMPUTING_MODULES = ("baselines", "dataset", "experiments", "features", "mlp", "models", "preprocessing", "recurrent",
-                     "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
-
-
-def _code(source: str) -> str:
-    """The code of a module without its comments and docstrings (its syntax tree)."""
-    tree = ast.parse(source)
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
-        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) \
-                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
-            node.body = body[1:] or [ast.Pass()]
-    return ast.dump(tree)
-
-
-def code_fingerprint() -> str:
-    """Hash of the code of the modules that compute results (comments and docstrings
-    aside), so that cached results never outlive the code."""
-    digest = hashlib.sha256()
-    for name in COMPUTING_MODULES:
-        digest.update(_code((Path(__file__).parent / f"{name}.py").read_text()).encode())
-    return digest.hexdigest()[:16]
-
-
-def _atomic_json(path: Path, payload) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_suffix(f".{os.getpid()}.partial")
-    partial.write_text(json.dumps(payload, default=str))
-    os.replace(partial, path)
-
-
-def score_rows(y_true, y_pred, classes) -> dict:
-    """Macro F1, per-class F1 and the confusion matrix of one prediction."""
-    per_class = f1_score(y_true, y_pred, labels=list(classes), average=None, zero_division=0)
-    return {"f1_macro": float(per_class.mean()), **{f"f1[{c}]": float(f) for c, f in zip(classes, per_class)},
-            "n": int(len(y_true)), "confusion": json.dumps(confusion_matrix(y_true, y_pred, labels=list(classes)).tolist())}
 
 
 class ExperimentRunner:
@@ -179,6 +144,7 @@ class ExperimentRunner:
         self._selections: dict[Path, dict] = {}
         self._sequences = None if sequences is None else sequences.set_axis(self.utterances.index)
         self._searched: dict[tuple[Cell, str], tuple[FoldGridSearchCV, float]] = {}
+        self._fitted: dict[tuple[Cell, str], Fitted] = {}
         self.data_dir = data_dir  # where the sequences are read, for sequence models
         data = [int(pd.util.hash_pandas_object(self.utterances.astype({"label": str}), index=True).sum())]
         if sequences is not None:
@@ -253,7 +219,7 @@ class ExperimentRunner:
             return json.loads(path.read_text())
         value = compute()
         if self.use_cache:
-            _atomic_json(path, value)
+            atomic_json(path, value)
         return value
 
     def selection_table(self, group: str, split: int, task_name: str, features: str = "all",
@@ -276,7 +242,7 @@ class ExperimentRunner:
                                           n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS))
             stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
             if self.use_cache:
-                _atomic_json(path, stored)
+                atomic_json(path, stored)
         self._selections[path] = stored  # memoised here too, also without the disk cache
         return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
 
@@ -357,35 +323,49 @@ class ExperimentRunner:
             ("model", spec.make(seed)),
         ]).set_output(transform="pandas")
 
-    def members(self, spec: ModelSpec, cell: Cell, task_name: str):
-        """Fit a model for one task; return its fitted members, chosen parameters and CV score."""
+    def fitted(self, cell: Cell, task_name: str) -> Fitted:
+        """The model of a cell fitted for one task (its fold models, chosen setting and CV
+        score): fitted once, then read back, from this process or from the disk cache."""
+        key = (replace(cell, tasks=(task_name,)), task_name)
+        if key not in self._fitted:
+            path = self._cache_path("fitted", asdict(key[0]) | {"task": task_name}).with_suffix(".joblib")
+            if self.use_cache and path.is_file():
+                self._fitted[key] = Fitted(*joblib.load(path))  # written by this code, in this cache only
+            else:
+                self._fitted[key] = self._fit(model(cell.model), cell, task_name)
+                if self.use_cache:
+                    atomic_write(path, lambda partial: joblib.dump(tuple(self._fitted[key]), partial))
+        return self._fitted[key]
+
+    def _fit(self, spec: ModelSpec, cell: Cell, task_name: str) -> Fitted:
+        """Fit a model for one task (see :meth:`fitted`)."""
         columns = self.cell_columns(cell, task_name, spec.inputs)
         view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
         X_train, y_train = X.iloc[view.train], y.iloc[view.train].astype(str)
         if spec.kind == "rule":
-            return [spec.make(view.seed).fit(X_train, y_train)], {}, np.nan
+            return Fitted([spec.make(view.seed).fit(X_train, y_train)], {}, np.nan)
         balance_on = self.balance_feature(cell, task_name)
         scaling = self.scaling(cell.group, cell.split, task_name, X)
         if spec.kind == "heuristic":
             ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
             fitted = [self.pipeline(spec, columns, balance_on, view.seed, scaling).set_params(model__feature=f)
                       .fit(X_train, y_train) for f in ranking[:3]]
-            return fitted, {"features": ranking[:3]}, np.nan
+            return Fitted(fitted, {"features": ranking[:3]}, np.nan)
         if spec.stacked:
             key = (cell, task_name)
             if key not in self._searched:
                 key = (replace(cell, tasks=(task_name,)), task_name)
                 self.search_stacked([key[0]], progress=False)
             search = self._searched[key][0]
-            return search.best_estimators_, search.best_params_, float(search.best_score_)
+            return Fitted(search.best_estimators_, search.best_params_, float(search.best_score_))
         pipe = self.pipeline(spec, columns, balance_on, view.seed, scaling)
         folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
         search = FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
-        return search.best_estimators_, search.best_params_, float(search.best_score_)
+        return Fitted(search.best_estimators_, search.best_params_, float(search.best_score_))
 
     def search_stacked(self, cells: list[Cell], progress: bool = True) -> None:
         """Grid-search the torch networks (LSTM, GRU, MLP) of ``cells`` (every task of each), training all
-        their fits together (:func:`topicutils.search.fit_searches`); :meth:`members`
+        their fits together (:func:`topicutils.search.fit_searches`); :meth:`fitted`
         then reads the results. The fits of all cells with one model, group and feature
         set share stacks, so passing the cells of every seed at once is fastest."""
         searches, data, keys = [], [], []
@@ -424,7 +404,7 @@ class ExperimentRunner:
         fitted, records = {}, []
         for task_name in tasks:
             start = time.perf_counter()
-            members, params, cv_score = self.members(spec, cell, task_name)
+            members, params, cv_score = self._fit(spec, cell, task_name)
             seconds = time.perf_counter() - start + self._searched.get((cell, task_name), (None, 0.0))[1]
             fitted[task_name] = members
             records += self._score(cell, task_name, members, dict(best_params=json.dumps(params, default=str),
@@ -440,21 +420,11 @@ class ExperimentRunner:
         used = ("step1", "step2") if task_name == TWO_STEP else (task_name,)
         columns = list(dict.fromkeys(c for t in used for c in self.cell_columns(cell, t, inputs)))
         view, X, y = self.task_data(cell.group, cell.split, scored_task, columns)
-        classes = task(scored_task).classes
         trained = set(X["participant"].iloc[self.splits(cell.group)[cell.split].train])
-        rows = []
-        for set_name, positions in view.evaluate.items():
-            y_true = y.iloc[positions].astype(str).to_numpy()
-            new = not set(X["participant"].iloc[positions]) <= trained
-            for i, member in enumerate(members):
-                for unseen in (UNSEEN if new else (None,)):  # scored both ways where the setting matters
-                    with unseen_as(member, unseen or self.unseen):
-                        predicted = member.predict(X.iloc[positions])
-                    rows.append(dict(group=cell.group, model=cell.model, task=task_name, features=cell.features,
-                                     split=cell.split, seed=view.seed, holdout_session=view.info.get("holdout_session"),
-                                     member=i, set=set_name, unseen=unseen, **score_rows(y_true, predicted, classes),
-                                     **extra))
-        return rows
+        keys = dict(group=cell.group, model=cell.model, task=task_name, features=cell.features, split=cell.split,
+                    seed=view.seed, holdout_session=view.info.get("holdout_session"))
+        scored = score_members(members, X, y, view.evaluate, task(scored_task).classes, trained, self.unseen)
+        return [keys | row | extra for row in scored]
 
     def run(self, cells: list[Cell], *, progress: bool = True, unseen: str | None = None) -> pd.DataFrame:
         """Run every cell (cached ones are read back) and return all results in one table:
@@ -523,7 +493,7 @@ class ExperimentRunner:
 
     def __getstate__(self) -> dict:
         # what a worker needs: not the fitted searches of this process, nor the cluster's client
-        return {**self.__dict__, "_searched": {}, "client": None}
+        return {**self.__dict__, "_searched": {}, "_fitted": {}, "client": None}
 
 
 def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame]:
@@ -534,19 +504,6 @@ def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame
     return [worker.run_cell(c, "both") for c in cells]
 
 
-class TwoStepDecision(BaseEstimator):
-    """Chain the two binary steps into one three-class decision: step 1 says whether a
-    change is not appropriate; if not, step 2 says whether it is appropriate or needed."""
-
-    def __init__(self, step1, step2):
-        self.step1, self.step2 = step1, step2
-
-    def predict(self, X) -> np.ndarray:
-        first = np.asarray(self.step1.predict(X), dtype=object)
-        second = np.asarray(self.step2.predict(X), dtype=object)
-        return np.where(first == NOT_APPROPRIATE, NOT_APPROPRIATE, second)
-
-
 def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> list[Cell]:
     """Every combination of groups, models, split indices and feature sets, as cells."""
     return [Cell(g, s, m, tuple(tasks), f) for g in groups for m in models for s in splits for f in features]
@@ -555,7 +512,7 @@ def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> l
 def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, n_seeds: int | None = None,
                  n_jobs: int | None = None, data_dir=None, **settings) -> ExperimentRunner:
     """The runner of the paper's protocol on a data variant (``paper`` or ``public``):
-    the paper's split over ``n_seeds`` seeds from ``seed`` (default 5; 1 when ``quick``),
+    the paper's split over ``n_seeds`` seeds from ``seed`` (0 or None: 5, or 1 when ``quick``),
     on the Dask cluster of ``$TOPICUTILS_SCHEDULER`` if it is set."""
     settings.setdefault("client", client_from_env())
     if variant not in VARIANTS:

@@ -15,18 +15,15 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils import check_array
 from torch import nn
 
-from topicutils.stacked import fit_alone
+from topicutils.stacked import StackableClassifier
 
 
 def to_matrix(X) -> torch.Tensor:
     """Rows of features (a table or a 2-D array) as a float tensor (rows, features)."""
-    values = np.asarray(X, dtype=np.float32)
-    if values.ndim != 2:
-        raise ValueError(f"expected a table of rows × features, got an array of shape {values.shape}")
+    values = check_array(X, dtype=np.float32)  # a clear error for NaN, inf, sparse, 1-D or empty input
     return torch.from_numpy(np.require(values, dtype=np.float32, requirements=["C", "W"]))
 
 
@@ -77,7 +74,7 @@ class MLPStack(nn.Module):
         return one
 
 
-class StackableMLPClassifier(ClassifierMixin, BaseEstimator):
+class StackableMLPClassifier(StackableClassifier):
     """A multilayer perceptron classifier with early stopping on validation rows.
 
     Parameters
@@ -117,22 +114,6 @@ class StackableMLPClassifier(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
         self.threads = threads
 
-    def fit(self, X, y, validation_data=None):
-        """Train on rows ``X`` and classes ``y``, stopping early on ``validation_data`` =
-        (X, y) if given, else on a stratified share of ``X``."""
-        return fit_alone(self, X, y, validation_data)
-
-    def predict_proba(self, X) -> np.ndarray:
-        """Class probabilities (softmax of the output layer), in the order of ``classes_``."""
-        check_is_fitted(self)
-        with torch.no_grad():
-            return torch.softmax(self.module_(to_matrix(X)[None])[0], dim=1).numpy()
-
-    def predict(self, X) -> np.ndarray:
-        """The most probable class of each row."""
-        probabilities = self.predict_proba(X)  # first: it says so if the model is not fitted
-        return self.classes_[probabilities.argmax(axis=1)]
-
     # -- how topicutils.stacked.fit_together trains it ---------------------------------
     def _stack_key(self):
         """hidden_layer_sizes"""
@@ -140,6 +121,9 @@ class StackableMLPClassifier(ClassifierMixin, BaseEstimator):
 
     def _inputs(self, X) -> torch.Tensor:
         return to_matrix(X)
+
+    def _forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        return self.module_(inputs[None])[0]
 
     def _dropout(self) -> tuple[float, float, int]:
         return 0.0, 0.0, 0

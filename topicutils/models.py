@@ -75,6 +75,10 @@ MODELS = {
     "SPB": ModelSpec("SPB", lambda seed: SpeechPauseHeuristic(), kind="rule", tasks=("step1",)),
 }
 
+#: The paper's fitted models of Tables 1 and 2 (the baselines are separate), by their inputs.
+CLASSIC_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "aggregated")
+SEQUENCE_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "sequence")
+
 
 def model(name: str) -> ModelSpec:
     """Return a model's spec by name (see :data:`MODELS`)."""

@@ -344,3 +344,25 @@ def plot_time_profile(profile: pd.DataFrame, title: str = "") -> plt.Figure:
     sns.despine(ax=ax)
     fig.tight_layout()
     return fig
+
+
+def plot_reproduction(comparison: pd.DataFrame) -> plt.Figure:
+    """Ours against the paper's, one dot per published cell (bars: our std), one panel per
+    evaluation set, coloured by the paper's table; on the diagonal, ours equals the paper's."""
+    sets = [s for s in ("test", "holdout") if s in set(comparison["set"])]
+    tables = list(dict.fromkeys(comparison["table"]))
+    colors = dict(zip(tables, sns.color_palette("tab10", len(tables))))
+    fig, axes = plt.subplots(1, len(sets), figsize=(4.6 * len(sets), 4.4), sharex=True, sharey=True, squeeze=False)
+    for ax, name in zip(axes[0], sets):
+        part = comparison[(comparison["set"] == name) & comparison["ours"].notna()]
+        for table, rows in part.groupby("table", sort=False):
+            ax.errorbar(rows["paper"], rows["ours"], yerr=rows["ours_std"].fillna(0), fmt="o", ms=4, alpha=0.8,
+                        color=colors[table], label=table)
+        ax.plot([0.2, 0.9], [0.2, 0.9], color="0.6", lw=0.8, zorder=0)
+        ax.set(title=f"{name} set", xlabel="paper (reference)", ylabel="ours", xlim=(0.2, 0.9), ylim=(0.2, 0.9))
+        ax.set_aspect("equal")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", frameon=False, fontsize=8)
+    sns.despine(fig)
+    fig.tight_layout(rect=(0, 0, 0.85, 1))
+    return fig

@@ -29,6 +29,8 @@ from sklearn.impute import SimpleImputer
 from sklearn.preprocessing import MinMaxScaler
 from sklearn.utils.validation import check_is_fitted
 
+from topicutils.sequences import sequence_column
+
 
 class ParticipantScaler(TransformerMixin, BaseEstimator):
     """Z-score each feature per participant, with statistics learnt from training rows.
@@ -199,3 +201,56 @@ def unseen_as(estimator, unseen: str):
     finally:
         for scaler, value in zip(scalers, before):
             scaler.unseen = value
+
+
+class SequenceScaler(TransformerMixin, BaseEstimator):
+    """The paper's preprocessing for sequences: per-participant z-score, imputation and
+    min–max to [−1, 1] of each signal, with statistics pooled over the time steps (so the
+    shape of a signal over the 4 s survives), fitted on training rows only.
+
+    Works on a wide table of ``signal@step`` columns plus ``group``; other columns (e.g.
+    an aggregated feature the balancing needs) are passed through unchanged. ``context``
+    and ``unseen_rows`` are wide rows, as :class:`topicutils.preprocessing.ParticipantScaler`
+    takes them.
+    """
+
+    def __init__(self, n_steps: int = 17, group: str = "participant", unseen: str = "own",
+                 min_std: float | None = 1e-6, context=None, unseen_rows=None):
+        self.n_steps = n_steps
+        self.group = group
+        self.unseen = unseen
+        self.min_std = min_std
+        self.context = context
+        self.unseen_rows = unseen_rows
+
+    def _long(self, X: pd.DataFrame) -> pd.DataFrame:
+        """One row per utterance and step, one column per signal, with the participant."""
+        columns = [sequence_column(s, t) for t in range(self.n_steps) for s in self.signals_]
+        values = X[columns].to_numpy(dtype=np.float32).reshape(len(X), self.n_steps, len(self.signals_))
+        long = pd.DataFrame(values.reshape(-1, values.shape[2]), columns=self.signals_)
+        long[self.group] = np.repeat(X[self.group].to_numpy(), self.n_steps)
+        return long
+
+    def fit(self, X, y=None):
+        self.signals_ = list(dict.fromkeys(c.split("@")[0] for c in X.columns if "@" in c))
+        self.passthrough_ = [c for c in X.columns if "@" not in c and c != self.group]  # e.g. for balancing
+        extra = {name: None if rows is None or not len(rows) else self._long(rows)
+                 for name, rows in (("context", self.context), ("unseen_rows", self.unseen_rows))}
+        self.preprocessor_ = make_preprocessor(self.signals_, unseen=self.unseen, min_std=self.min_std, **extra)
+        self.preprocessor_.fit(self._long(X))
+        return self
+
+    def transform(self, X) -> pd.DataFrame:
+        """Return the scaled ``signal@step`` columns, then the passed-through ones."""
+        check_is_fitted(self)
+        scaled = self.preprocessor_.transform(self._long(X)).to_numpy().reshape(len(X), self.n_steps, -1)
+        columns = [sequence_column(s, t) for t in range(self.n_steps) for s in self.signals_]
+        wide = pd.DataFrame(scaled.reshape(len(X), -1), columns=columns, index=X.index)
+        return pd.concat([wide, X[self.passthrough_]], axis=1)
+
+    def fit_transform(self, X, y=None) -> pd.DataFrame:
+        return self.fit(X, y).transform(X)
+
+    def set_output(self, *, transform=None):
+        """Accepted for pipelines' ``set_output``: the output is always a DataFrame."""
+        return self

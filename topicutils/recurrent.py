@@ -7,7 +7,7 @@ inputs and on the recurrent connections. That is Keras' ``dropout`` and
 ``recurrent_dropout``: one mask per sequence, the same at every step (variational
 dropout, Gal & Ghahramani 2016), on the inputs and on the previous hidden state where it
 enters the gates. PyTorch's fused ``nn.LSTM``/``nn.GRU`` have no recurrent dropout, so
-:class:`VariationalRecurrent` unrolls the 17 steps itself.
+:class:`RecurrentStack` unrolls the 17 steps itself.
 
 :class:`RecurrentClassifier` wraps it with ``fit``/``predict``/``predict_proba`` and
 ``random_state``, so the grid search, the runner and pipelines drive it like any other
@@ -25,16 +25,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import torch
-from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils import check_array
 from torch import nn
 
-from topicutils.stacked import dropout_mask, fit_alone
-
-
-def sequence_column(signal: str, step: int) -> str:
-    """Name of the wide-table column holding ``signal`` at time step ``step``."""
-    return f"{signal}@{step:02d}"
+from topicutils.sequences import sequence_column
+from topicutils.stacked import StackableClassifier
 
 
 def to_tensor(X, n_steps: int) -> torch.Tensor:
@@ -44,9 +39,9 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
         columns = [c for c in X.columns if "@" in c]
         signals = list(dict.fromkeys(c.split("@")[0] for c in columns))
         ordered = [sequence_column(s, t) for t in range(n_steps) for s in signals]
-        values = X[ordered].to_numpy(dtype=np.float32).reshape(len(X), n_steps, len(signals))
+        values = check_array(X[ordered], dtype=np.float32).reshape(len(X), n_steps, len(signals))
     else:
-        values = np.asarray(X, dtype=np.float32)
+        values = check_array(X, dtype=np.float32, allow_nd=True, ensure_2d=False)  # NaN, inf, sparse, empty
     if values.ndim != 3 or values.shape[1] != n_steps:
         raise ValueError(f"expected sequences of {n_steps} steps, got an array of shape {values.shape}")
     return torch.from_numpy(np.require(values, dtype=np.float32, requirements=["C", "W"]))  # pandas may hand out read-only views
@@ -147,27 +142,23 @@ class RecurrentStack(nn.Module):
 
 
 class VariationalRecurrent(nn.Module):
-    """One LSTM or GRU layer unrolled over the steps, with per-sequence dropout masks on
-    the inputs and on the recurrent state (in training mode), and a dense output layer on
-    the last state: a :class:`RecurrentStack` of one, called on (batch, steps, inputs)."""
+    """A fitted LSTM or GRU layer with its dense output layer, called on (batch, steps,
+    inputs): a :class:`RecurrentStack` of one. It is trained inside a stack by
+    :func:`topicutils.stacked.fit_together`, which draws the variational dropout masks (one
+    per sequence, on the inputs and on the recurrent state); a fitted network uses none."""
 
     def __init__(self, n_inputs: int, hidden: int, n_classes: int, cell: str = "gru",
-                 dropout: float = 0.1, recurrent_dropout: float = 0.1, stack: RecurrentStack | None = None):
+                 stack: RecurrentStack | None = None):
         super().__init__()
         self.stack = stack if stack is not None else RecurrentStack(n_inputs, [hidden], n_classes, cell)
-        self.cell, self.hidden, self.dropout, self.recurrent_dropout = cell, hidden, dropout, recurrent_dropout
-
-    def _mask(self, like: torch.Tensor, rate: float) -> torch.Tensor:
-        return dropout_mask(like.shape, rate if self.training else 0)
+        self.cell, self.hidden = cell, hidden
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Return class logits for a batch of sequences (batch, steps, inputs)."""
-        input_mask = self._mask(x[:, 0], self.dropout)
-        state_mask = self._mask(x.new_empty(x.shape[0], self.hidden), self.recurrent_dropout)
-        return self.stack(x[None], input_mask[None], state_mask[None])[0]
+        return self.stack(x[None])[0]
 
 
-class RecurrentClassifier(ClassifierMixin, BaseEstimator):
+class RecurrentClassifier(StackableClassifier):
     """An LSTM or GRU sequence classifier with early stopping on validation rows.
 
     Parameters
@@ -211,22 +202,6 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
         self.threads = threads
 
-    def fit(self, X, y, validation_data=None):
-        """Train on sequences ``X`` (wide table or 3-D array) and classes ``y``, stopping
-        early on ``validation_data`` = (X, y) if given, else on a stratified share of ``X``."""
-        return fit_alone(self, X, y, validation_data)
-
-    def predict_proba(self, X) -> np.ndarray:
-        """Class probabilities (softmax of the output layer), in the order of ``classes_``."""
-        check_is_fitted(self)
-        with torch.no_grad():
-            return torch.softmax(self.module_(to_tensor(X, self.n_steps)), dim=1).numpy()
-
-    def predict(self, X) -> np.ndarray:
-        """The most probable class of each row."""
-        probabilities = self.predict_proba(X)  # first: it says so if the model is not fitted
-        return self.classes_[probabilities.argmax(axis=1)]
-
     # -- how topicutils.stacked.fit_together trains it ---------------------------------
     #: Settings of the fits trained in one stack: members that share them waste no padding.
     stack_by = ("batch_size", "hidden_size")
@@ -238,6 +213,9 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
     def _inputs(self, X) -> torch.Tensor:
         return to_tensor(X, self.n_steps)
 
+    def _forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        return self.module_(inputs)
+
     def _dropout(self) -> tuple[float, float, int]:
         return self.dropout, self.recurrent_dropout, self.hidden_size
 
@@ -246,67 +224,5 @@ class RecurrentClassifier(ClassifierMixin, BaseEstimator):
         return RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, estimators[0].cell, generators)
 
     def _keep(self, member: RecurrentStack, n_inputs: int, n_classes: int) -> None:
-        self.module_ = VariationalRecurrent(n_inputs, self.hidden_size, n_classes, self.cell, self.dropout,
-                                            self.recurrent_dropout, stack=member).eval()
-
-
-class SequenceScaler(TransformerMixin, BaseEstimator):
-    """The paper's preprocessing for sequences: per-participant z-score, imputation and
-    min–max to [−1, 1] of each signal, with statistics pooled over the time steps (so the
-    shape of a signal over the 4 s survives), fitted on training rows only.
-
-    Works on a wide table of ``signal@step`` columns plus ``group``; other columns (e.g.
-    an aggregated feature the balancing needs) are passed through unchanged. ``context``
-    and ``unseen_rows`` are wide rows, as :class:`topicutils.preprocessing.ParticipantScaler`
-    takes them.
-    """
-
-    def __init__(self, n_steps: int = 17, group: str = "participant", unseen: str = "own",
-                 min_std: float | None = 1e-6, context=None, unseen_rows=None):
-        self.n_steps = n_steps
-        self.group = group
-        self.unseen = unseen
-        self.min_std = min_std
-        self.context = context
-        self.unseen_rows = unseen_rows
-
-    def _long(self, X: pd.DataFrame) -> pd.DataFrame:
-        """One row per utterance and step, one column per signal, with the participant."""
-        columns = [sequence_column(s, t) for t in range(self.n_steps) for s in self.signals_]
-        values = X[columns].to_numpy(dtype=np.float32).reshape(len(X), self.n_steps, len(self.signals_))
-        long = pd.DataFrame(values.reshape(-1, values.shape[2]), columns=self.signals_)
-        long[self.group] = np.repeat(X[self.group].to_numpy(), self.n_steps)
-        return long
-
-    def fit(self, X, y=None):
-        from topicutils.preprocessing import make_preprocessor
-
-        self.signals_ = list(dict.fromkeys(c.split("@")[0] for c in X.columns if "@" in c))
-        self.passthrough_ = [c for c in X.columns if "@" not in c and c != self.group]  # e.g. for balancing
-        extra = {name: None if rows is None or not len(rows) else self._long(rows)
-                 for name, rows in (("context", self.context), ("unseen_rows", self.unseen_rows))}
-        self.preprocessor_ = make_preprocessor(self.signals_, unseen=self.unseen, min_std=self.min_std, **extra)
-        self.preprocessor_.fit(self._long(X))
-        return self
-
-    def transform(self, X) -> pd.DataFrame:
-        """Return the scaled ``signal@step`` columns, then the passed-through ones."""
-        check_is_fitted(self)
-        scaled = self.preprocessor_.transform(self._long(X)).to_numpy().reshape(len(X), self.n_steps, -1)
-        columns = [sequence_column(s, t) for t in range(self.n_steps) for s in self.signals_]
-        wide = pd.DataFrame(scaled.reshape(len(X), -1), columns=columns, index=X.index)
-        return pd.concat([wide, X[self.passthrough_]], axis=1)
-
-    def fit_transform(self, X, y=None) -> pd.DataFrame:
-        return self.fit(X, y).transform(X)
-
-    def set_output(self, *, transform=None):
-        """Accepted for pipelines' ``set_output``: the output is always a DataFrame."""
-        return self
-
-
-def wide_sequences(values: np.ndarray, signals, index=None) -> pd.DataFrame:
-    """Turn a (utterances, steps, signals) array into the wide table of ``signal@step`` columns."""
-    n, steps, _ = values.shape
-    columns = [sequence_column(s, t) for t in range(steps) for s in signals]
-    return pd.DataFrame(values.reshape(n, -1), columns=columns, index=index)
+        self.module_ = VariationalRecurrent(n_inputs, self.hidden_size, n_classes, self.cell, stack=member).eval()
+        self.n_features_in_ = n_inputs  # signals per step

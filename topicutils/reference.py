@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import pandas as pd
 
-_GROUPS = ("2-person", "3-person", "all")
+from topicutils.tasks import GROUPS
+
+_GROUPS = tuple(GROUPS)  # the order of the paper's columns
 
 # Table 1: three-class, mean ± std on the test set and (holdout set), per group of sessions.
 _TABLE1 = {

@@ -8,13 +8,13 @@ to the book's prose (MyST's ``{glue:text}`` role), so that a recap states what i
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from topicutils.cache import atomic_json
 from topicutils.paths import results_dir
 
 
@@ -47,9 +47,7 @@ def record(notebook: str, **values: Any) -> dict[str, Any]:
     path = path_for(notebook)
     recorded = read(notebook) if path.is_file() else {}
     recorded.update(values)
-    partial = path.with_suffix(".partial")
-    partial.write_text(json.dumps(recorded, indent=2, sort_keys=True, default=_plain))
-    os.replace(partial, path)
+    atomic_json(path, recorded, indent=2, sort_keys=True, default=_plain)
     return recorded
 
 

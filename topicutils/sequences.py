@@ -11,6 +11,10 @@ Known gaps are kept visible as NaN, never filled here: a few entries hold ``null
 of arrays (no samples for that utterance), and the unlabelled first utterances lack the
 voice-quality signals (jitter, shimmer, HNR). :attr:`Sequences.complete` flags the rows
 with every sample present.
+
+Models and pipelines read the sequences as a *wide* table, one ``signal@step`` column per
+signal and time step (:func:`sequence_column`, :func:`wide_sequences`), so that they sit in
+one DataFrame with the aggregated features.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from tqdm.auto import tqdm
 from topicutils.dataset import (AGGREGATED_DIR, AGGREGATED_SUFFIX, SEQUENTIAL_DIR, SEQUENTIAL_SUFFIX,
                                 DatasetError, session_ids)
 from topicutils.features import SEQUENCE_OFFSETS, SEQUENCE_SIGNALS
+from topicutils.cache import atomic_write
 from topicutils.paths import cache_dir
 from topicutils.paths import data_dir as resolve_data_dir
 
@@ -148,9 +153,7 @@ def _load_all(root: Path, use_cache: bool) -> dict[str, np.ndarray]:
         parts.append(parsed)
     merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     if use_cache:
-        partial = cached.with_suffix(".partial.npz")
-        np.savez(partial, **merged)
-        os.replace(partial, cached)
+        atomic_write(cached, lambda partial: np.savez(partial, **merged), suffix=".npz")
     return merged
 
 
@@ -184,3 +187,16 @@ def load_sequences(
         log.info("%d of %d sequences have missing samples (kept as NaN)", missing.sum(), len(rows))
     return Sequences(values=values, stamps=loaded["stamps"][rows],
                      keys=utterances[["session", "utterance"]].reset_index(drop=True))
+
+
+# -- the wide table: one column per signal and time step -------------------------
+def sequence_column(signal: str, step: int) -> str:
+    """Name of the wide-table column holding ``signal`` at time step ``step``."""
+    return f"{signal}@{step:02d}"
+
+
+def wide_sequences(values: np.ndarray, signals, index=None) -> pd.DataFrame:
+    """Turn a (utterances, steps, signals) array into the wide table of ``signal@step`` columns."""
+    n, steps, _ = values.shape
+    columns = [sequence_column(s, t) for t in range(steps) for s in signals]
+    return pd.DataFrame(values.reshape(n, -1), columns=columns, index=index)

@@ -10,7 +10,9 @@ would alone. The estimators it trains (:class:`topicutils.recurrent.RecurrentCla
 generators)`` (a module whose ``forward(x, input_mask, state_mask, members)`` returns
 logits (members, batch, classes), with ``member(k)`` and ``width``), ``_dropout()``
 (input rate, state rate, state units), ``_stack_key()`` (what members must share) and
-``_keep(member, n_inputs, n_classes)`` (keep the trained member).
+``_keep(member, n_inputs, n_classes)`` (keep the trained member). :class:`StackableClassifier`
+gives them ``fit``, ``predict_proba`` and ``predict`` from one more hook, ``_forward(inputs)``
+(the fitted network's logits).
 """
 
 from __future__ import annotations
@@ -19,8 +21,12 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
+from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.metrics import f1_score
 from sklearn.model_selection import train_test_split
+from sklearn.utils import check_consistent_length, column_or_1d
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted
 from torch import nn
 from tqdm.auto import tqdm
 
@@ -111,9 +117,16 @@ def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: in
 def fit_alone(estimator, X, y, validation_data=None):
     """Fit one stackable estimator, stopping early on ``validation_data`` = (X, y) if given,
     else on a stratified share (its ``validation_fraction``) of the rows ``X``."""
+    check_consistent_length(X, y)
     if validation_data is None:
+        y = column_or_1d(y, warn=True)
+        check_classification_targets(y)
         codes = np.unique(np.asarray(y), return_inverse=True)[1]
-        fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=estimator.validation_fraction,
+        if codes.max() == 0:
+            raise ValueError(f"the training rows have one class only ({np.asarray(y)[0]!r}): a classifier needs two")
+        # as a float share would, but never fewer rows than classes (a tiny set can still be split)
+        size = max(int(np.ceil(estimator.validation_fraction * len(codes))), codes.max() + 1)
+        fit_rows, val_rows = train_test_split(np.arange(len(codes)), test_size=size,
                                               stratify=codes, random_state=estimator.random_state)
         data = estimator._inputs(X)
         X, y, validation_data = data[fit_rows], np.asarray(y)[fit_rows], (data[val_rows], np.asarray(y)[val_rows])
@@ -138,7 +151,14 @@ def fit_together(estimators, datasets, progress: bool = False):
     generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
     train_x, train_y, val_x, val_y = [], [], [], []
     for e, (X, y, X_val, y_val) in zip(estimators, datasets):
+        y, y_val = column_or_1d(y), column_or_1d(y_val)
+        check_classification_targets(y)
+        if len(y) != len(X) or len(y_val) != len(X_val):
+            raise ValueError(f"{len(X)} training rows with {len(y)} classes, {len(X_val)} validation rows with "
+                             f"{len(y_val)}: give one class per row")
         e.classes_, codes = np.unique(np.asarray(y), return_inverse=True)
+        if len(e.classes_) < 2:
+            raise ValueError(f"the training rows have one class only ({e.classes_[0]!r}): a classifier needs two")
         unknown = set(np.asarray(y_val)) - set(e.classes_)
         if unknown:
             raise ValueError(f"validation rows have classes {sorted(unknown)} that the training rows lack")
@@ -218,3 +238,29 @@ def fit_together(estimators, datasets, progress: bool = False):
         e._keep(stack.member(k), n_inputs, n_classes)
         e.history_, e.n_epochs_ = histories[k], len(histories[k])
     return estimators
+
+
+class StackableClassifier(ClassifierMixin, BaseEstimator):
+    """Base of the torch classifiers that :func:`fit_together` trains (the hooks of this
+    module's docstring are theirs to give): ``fit`` alone, and predictions from the kept
+    network's logits (``_forward``)."""
+
+    def fit(self, X, y, validation_data=None):
+        """Train on rows ``X`` and classes ``y``, stopping early on ``validation_data`` =
+        (X, y) if given, else on a stratified share (``validation_fraction``) of ``X``."""
+        return fit_alone(self, X, y, validation_data)
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities (softmax of the output layer), in the order of ``classes_``."""
+        check_is_fitted(self)
+        inputs = self._inputs(X)
+        if inputs.shape[-1] != self.n_features_in_:
+            raise ValueError(f"X has {inputs.shape[-1]} features, but {type(self).__name__} is expecting "
+                             f"{self.n_features_in_} features as input")
+        with torch.no_grad():
+            return torch.softmax(self._forward(inputs), dim=1).numpy()
+
+    def predict(self, X) -> np.ndarray:
+        """The most probable class of each row."""
+        probabilities = self.predict_proba(X)  # first: it says so if the model is not fitted
+        return self.classes_[probabilities.argmax(axis=1)]

@@ -1,0 +1,85 @@
+# %% [markdown]
+# # Reproduction at a glance
+#
+# Every F1 score the paper publishes (Hadjiantonis et al., 2024, Tables 1–7) beside ours,
+# from the record of the latest full run of this book: five seeds, the full grids, every
+# chapter executed from an empty cache. The project keeps that record in
+# `benchmarks/results/book-full.json`; `python benchmarks/book.py --render` makes a new
+# one. Nothing on this page is typed in: it is all read from that file, so a reader sees
+# the full protocol's numbers without a two-hour build (the quick book that CI builds runs
+# one seed and small grids, and its chapters show those).
+#
+# *Within spread* means that our mean lies within one standard deviation (ours, over seeds
+# × fold models) of the paper's. The paper reports the std over the five fold models of
+# one split; ours also spans five holdout sessions, so our holdout spreads are wider.
+
+# %%
+from topicutils import results
+from topicutils.cache import code_fingerprint
+from topicutils.plots import plot_reproduction
+from topicutils.reproduction import FULL_RECORD, by_table, compare, largest_differences, load_record, provenance
+
+# %% tags=["parameters"]
+QUICK: bool = False  # unused: the page reads a full run's record in every variant
+SEED: int = 0  # unused here; every chapter takes the same three parameters
+N_JOBS: int = 2  # unused here
+RECORD: str = ""  # a run's record to read; "": the committed full run
+
+# %%
+results.reset("00_reproduction")
+record = load_record(RECORD or FULL_RECORD)
+made = provenance(record, code_fingerprint())
+made
+
+# %% [markdown]
+# `current` says whether the package's computing code is still the code that made the
+# record (a fingerprint of its modules, comments aside); when it is not, the chapters of
+# this build may differ from the numbers below until the full run is made again.
+
+# %% [markdown]
+# ## Every published cell, ours against the paper's
+
+# %%
+comparison = compare(record)
+plot_reproduction(comparison);
+
+# %% [markdown]
+# Per table and evaluation set: how many of the paper's cells we have, the share within
+# our spread, and the mean difference (ours − paper):
+
+# %%
+summary = by_table(comparison)
+summary.round(3)
+
+# %% [markdown]
+# ## Where we differ most
+
+# %%
+largest_differences(comparison, 12).round(3)
+
+# %%
+test, holdout = (comparison[comparison["set"] == s] for s in ("test", "holdout"))
+results.record("00_reproduction", comparison=comparison, by_table=summary, provenance=made)
+results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], minutes=made["minutes"],
+             seeds=made["seeds"] or 0, cells=len(comparison), have=int(comparison["ours"].notna().sum()),
+             within=float(comparison["within_spread"].mean()),
+             test_within=float(test["within_spread"].mean()), holdout_within=float(holdout["within_spread"].mean()),
+             test_difference=float(test["difference"].mean()), holdout_difference=float(holdout["difference"].mean()),
+             test_abs=float(test["difference"].abs().mean()), holdout_abs=float(holdout["difference"].abs().mean()));
+
+# %% [markdown]
+# ## Recap
+# - The record was made at commit {glue:text}`commit` on {glue:text}`date`, over
+#   {glue:text}`seeds` seeds, in {glue:text}`minutes` minutes of notebooks on two cores.
+#   It has {glue:text}`have` of the paper's {glue:text}`cells` published cells;
+#   {glue:text}`within:.0%` of them lie within our spread.
+# - Test sets: mean difference {glue:text}`test_difference:+.3f` (mean absolute
+#   {glue:text}`test_abs:.3f`), {glue:text}`test_within:.0%` within spread. Holdout
+#   sessions: {glue:text}`holdout_difference:+.3f` (absolute {glue:text}`holdout_abs:.3f`),
+#   {glue:text}`holdout_within:.0%` within spread.
+# - Where the differences come from, chapter by chapter: the holdout is one session per
+#   seed balanced to its smallest class, so its mean rests on five groups (the models
+#   chapter lists them) and on how a new group's participants are z-scored (shown both
+#   ways there and in the two-step chapter); step 2 depends on whose statistics centre a
+#   participant (the two-step chapter); the grids are ours, as the paper names its
+#   hyper-parameters but not their ranges (the models chapter).

@@ -1,0 +1,45 @@
+"""Atomic writes and the code fingerprint that keys the caches."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from topicutils import cache
+
+
+def test_the_cache_key_covers_every_module_the_runner_computes_with():
+    import subprocess
+    import sys
+
+    loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments; "
+                             "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
+                            capture_output=True, text=True, check=True).stdout.split()
+    # where (files, processes, a cluster) and how long, not what
+    assert set(loaded) - {"paths", "backends", "profiling", "cache"} == set(cache.COMPUTING_MODULES)
+
+
+def test_comments_and_docstrings_do_not_change_the_cache_key():
+    source = 'def f(x):\n    """Say what."""\n    return x + 1  # a comment\n'
+    assert cache._code(source) == cache._code('def f(x):\n    return x + 1\n')
+    assert cache._code(source) != cache._code('def f(x):\n    return x + 2\n')
+
+
+def test_an_atomic_write_that_fails_leaves_neither_a_file_nor_a_partial_one(tmp_path):
+    target = tmp_path / "deep" / "cell.json"
+
+    def broken(partial):
+        partial.write_text("half")
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        cache.atomic_write(target, broken)
+    assert list(tmp_path.rglob("*")) == [tmp_path / "deep"]
+    cache.atomic_json(target, {"f1": 0.5})
+    assert json.loads(target.read_text()) == {"f1": 0.5} and list(target.parent.iterdir()) == [target]
+
+
+def test_each_computing_module_has_its_own_fingerprint():
+    fingerprints = cache.module_fingerprints()
+    assert set(fingerprints) == set(cache.COMPUTING_MODULES) and len(set(fingerprints.values())) == len(fingerprints)

@@ -1,0 +1,68 @@
+"""Files that must never be seen half-written, and the code fingerprint that keys what is cached.
+
+:func:`atomic_write` writes to a private temporary file beside the target and renames it
+into place, so an interrupted run or a concurrent reader never sees a partial file; the
+runner's cells, the notebooks' records and the parsed sequences are all written through
+it. :func:`code_fingerprint` hashes the code of the modules that compute results
+(comments and docstrings aside), so that a cached result never outlives the code that
+computed it.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+#: Modules whose code decides what a cell computes (presentation modules are left out, so
+#: that a change to a plot or a table does not throw the computed cells away).
+COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "mlp", "models", "preprocessing", "recurrent",
+                     "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
+
+
+def atomic_write(path: Path, write: Callable[[Path], None], suffix: str = "") -> None:
+    """Create ``path`` (and its folder) by ``write(temporary)``, then rename it into place.
+    ``suffix`` is the temporary file's ending, for writers that insist on one (``.npz``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial{suffix}")
+    try:
+        write(partial)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
+
+
+def atomic_json(path: Path, payload, **dumps) -> None:
+    """Write ``payload`` as JSON to ``path`` atomically (``dumps``: options of :func:`json.dumps`)."""
+    text = json.dumps(payload, **({"default": str} | dumps))
+    atomic_write(path, lambda partial: partial.write_text(text))
+
+
+def _code(source: str) -> str:
+    """The code of a module without its comments and docstrings (its syntax tree)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) \
+                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
+def module_fingerprints() -> dict[str, str]:
+    """The fingerprint of each computing module's code, by module name."""
+    here = Path(__file__).parent
+    return {name: hashlib.sha256(_code((here / f"{name}.py").read_text()).encode()).hexdigest()[:16]
+            for name in COMPUTING_MODULES}
+
+
+def code_fingerprint() -> str:
+    """Hash of the code of the modules that compute results (comments and docstrings aside)."""
+    digest = hashlib.sha256()
+    for name in COMPUTING_MODULES:
+        digest.update(_code((Path(__file__).parent / f"{name}.py").read_text()).encode())
+    return digest.hexdigest()[:16]

@@ -1,0 +1,63 @@
+"""Scoring fitted models on evaluation sets, as the paper does, and the chained two-step decision.
+
+The paper scores each of the best setting's five fold models on the test and holdout sets
+by macro F1 (Hadjiantonis et al., 2024, Sec. V-D); :func:`score_members` does that for any
+list of fitted members and returns one record per member and set, with per-class F1 and
+the confusion matrix. Where a set holds participants without training rows (a holdout
+session), it is scored under both ways of z-scoring them (:mod:`topicutils.preprocessing`),
+which needs no refit.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator
+from sklearn.metrics import confusion_matrix, f1_score
+
+from topicutils.preprocessing import unseen_as
+from topicutils.tasks import NOT_APPROPRIATE
+
+#: How participants without training rows are z-scored (:mod:`topicutils.preprocessing`).
+UNSEEN = ("own", "global")
+
+
+def score_rows(y_true, y_pred, classes) -> dict:
+    """Macro F1, per-class F1 and the confusion matrix of one prediction."""
+    per_class = f1_score(y_true, y_pred, labels=list(classes), average=None, zero_division=0)
+    return {"f1_macro": float(per_class.mean()), **{f"f1[{c}]": float(f) for c, f in zip(classes, per_class)},
+            "n": int(len(y_true)), "confusion": json.dumps(confusion_matrix(y_true, y_pred, labels=list(classes)).tolist())}
+
+
+def score_members(members, X: pd.DataFrame, y: pd.Series, sets: dict[str, np.ndarray], classes,
+                  trained_participants: set, unseen: str) -> list[dict]:
+    """Score every fitted member on every evaluation set (row positions of ``X``/``y``).
+
+    A set with a participant outside ``trained_participants`` is scored once per setting
+    of :data:`UNSEEN` (column ``unseen``); any other set once, under ``unseen`` (the
+    column is None there: the setting does not matter)."""
+    rows = []
+    for set_name, positions in sets.items():
+        y_true = y.iloc[positions].astype(str).to_numpy()
+        new = not set(X["participant"].iloc[positions]) <= trained_participants
+        for i, member in enumerate(members):
+            for setting in (UNSEEN if new else (None,)):
+                with unseen_as(member, setting or unseen):
+                    predicted = member.predict(X.iloc[positions])
+                rows.append(dict(member=i, set=set_name, unseen=setting, **score_rows(y_true, predicted, classes)))
+    return rows
+
+
+class TwoStepDecision(BaseEstimator):
+    """Chain the two binary steps into one three-class decision: step 1 says whether a
+    change is not appropriate; if not, step 2 says whether it is appropriate or needed."""
+
+    def __init__(self, step1, step2):
+        self.step1, self.step2 = step1, step2
+
+    def predict(self, X) -> np.ndarray:
+        first = np.asarray(self.step1.predict(X), dtype=object)
+        second = np.asarray(self.step2.predict(X), dtype=object)
+        return np.where(first == NOT_APPROPRIATE, NOT_APPROPRIATE, second)

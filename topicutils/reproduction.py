@@ -1,0 +1,98 @@
+"""The reproduction at a glance: every score the paper publishes beside ours, read from the
+record of a full run (``benchmarks/book.py`` writes it; the project keeps the latest full
+run's in ``benchmarks/results/book-full.json``).
+
+A run's record holds, per chapter, the tables that chapter recorded (:mod:`topicutils.results`);
+:data:`SOURCES` says which recorded tables hold our value of each of the paper's tables.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from topicutils.paths import PROJECT_ROOT
+from topicutils.reference import paper_scores
+
+#: The committed record of the latest full run.
+FULL_RECORD = PROJECT_ROOT / "benchmarks" / "results" / "book-full.json"
+#: For each of the paper's tables, the (chapter, recorded table) pairs that hold our scores.
+SOURCES = {
+    "Table 1": [("03_models", "table1"), ("06_sequential", "table1")],
+    "Table 2": [("05_two_step", "table2"), ("06_sequential", "table2")],
+    "Table 3": [("05_two_step", "table3"), ("05_two_step", "table2")],  # per class; macro
+    "Table 4": [("04_baselines", "spb_per_class"), ("04_baselines", "spb")],
+    "Table 5": [("05_two_step", "table5")],
+    "Table 6": [("07_feature_sets", "summary")],
+    "Table 7": [("07_feature_sets", "summary")],
+}
+KEYS = ["task", "group", "model", "features", "set", "class"]
+
+
+class RecordError(ValueError):
+    """A run's record that cannot be read as one."""
+
+
+def load_record(path: str | Path = FULL_RECORD) -> dict:
+    """Read a run's record (the JSON that ``benchmarks/book.py`` writes)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordError(f"{path}: no record of a run; run `python benchmarks/book.py --render` to make one")
+    record = json.loads(path.read_text())
+    if "records" not in record:
+        raise RecordError(f"{path}: has timings but no chapter records (written by an older benchmarks/book.py); "
+                          "rerun it")
+    return record
+
+
+def compare(record: dict) -> pd.DataFrame:
+    """Every published cell beside ours: one row per paper table and cell, with our mean,
+    std and count (seeds × fold models), the paper's mean and std, the difference and
+    whether it lies within our spread (|difference| ≤ our std). A cell the record lacks
+    is kept, with no value of ours."""
+    paper = paper_scores().rename(columns={"mean": "paper", "std": "paper_std"})
+    parts = []
+    for table, sources in SOURCES.items():
+        ours = [pd.DataFrame(record["records"][chapter][name]) for chapter, name in sources
+                if name in record["records"].get(chapter, {})]
+        ours = pd.concat(ours, ignore_index=True) if ours else pd.DataFrame(columns=KEYS + ["mean", "std", "count"])
+        ours = ours.assign(**{"class": ours.get("class", "macro")}).drop_duplicates(KEYS)
+        cells = paper[paper["table"] == table].merge(ours[KEYS + ["mean", "std", "count"]], on=KEYS, how="left")
+        parts.append(cells.rename(columns={"mean": "ours", "std": "ours_std", "count": "n"}))
+    result = pd.concat(parts, ignore_index=True)
+    result["difference"] = result["ours"] - result["paper"]
+    result["within_spread"] = np.where(result["ours"].isna(), np.nan,
+                                       result["difference"].abs() <= result["ours_std"].fillna(0))
+    return result
+
+
+def by_table(comparison: pd.DataFrame) -> pd.DataFrame:
+    """Per paper table and evaluation set: cells, cells we have, share within our spread,
+    mean difference (ours − paper) and mean absolute difference."""
+    grouped = comparison.groupby(["table", "set"], sort=False)
+    return pd.DataFrame({
+        "cells": grouped.size(),
+        "ours": grouped["ours"].count(),
+        "within spread": grouped["within_spread"].mean(),
+        "mean difference": grouped["difference"].mean(),
+        "mean |difference|": grouped["difference"].apply(lambda d: d.abs().mean()),
+    }).reset_index()
+
+
+def largest_differences(comparison: pd.DataFrame, n: int = 10) -> pd.DataFrame:
+    """The ``n`` cells where ours and the paper's differ most, largest first."""
+    order = comparison["difference"].abs().sort_values(ascending=False).index
+    return comparison.loc[order[:n], ["table", "task", "group", "model", "features", "set", "class", "ours",
+                                       "ours_std", "paper", "paper_std", "difference"]].reset_index(drop=True)
+
+
+def provenance(record: dict, code: str | None = None) -> dict:
+    """What made the record (commit, date, machine, wall time) and whether the computing
+    code is still the one that made it (``code``: today's fingerprint)."""
+    return dict(commit=record.get("commit", "?"), date=record.get("date", "?"), cores=record.get("cores"),
+                complete=bool(record.get("complete")), minutes=round(record.get("total_seconds", float("nan")) / 60, 1),
+                seeds=record["records"].get("03_models", {}).get("n_seeds"),
+                current=None if code is None else record.get("code") == code)
