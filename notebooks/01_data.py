@@ -143,12 +143,22 @@ results.record(
     sessions_without_needed=int((sessions["needed"] == 0).sum()),
     issues=issues[["issue", "count"]].set_index("issue"),
 );
+three = paper_variant[paper_variant["group_size"] == 3]
+results.glue("01_data", n_utterances=len(utterances), n_sessions=int(utterances["session"].nunique()),
+             share_not_appropriate=float((utterances["label"] == "not appropriate").mean()),
+             paper_sessions=int(paper_variant["session"].nunique()), paper_three_person=len(three),
+             sessions_without_needed=int((sessions["needed"] == 0).sum()),
+             incomplete_sequences=int((~sequences.complete).sum()));
 
 # %% [markdown]
 # ## Recap
-# - The public data has one more three-person session than the paper reports, and its
-#   classes are strongly imbalanced towards *not appropriate*.
-# - Without session `2022-08-22_11-08-31` and the rows with missing values it matches the
-#   paper's three-person count; `PAPER_VARIANT` reproduces that choice.
+# - The public data has {glue:text}`n_utterances` annotated utterances in
+#   {glue:text}`n_sessions` sessions; {glue:text}`share_not_appropriate:.0%` of them are
+#   *not appropriate*, and {glue:text}`sessions_without_needed` sessions have no *needed*
+#   at all.
+# - Without session `2022-08-22_11-08-31` and the rows with missing values
+#   (`PAPER_VARIANT`: {glue:text}`paper_sessions` sessions) the three-person groups have
+#   {glue:text}`paper_three_person` utterances, the paper's count.
+# - {glue:text}`incomplete_sequences` utterances lack some 4 Hz samples; they stay NaN.
 # - The few irregular rows and columns are listed with their treatment; none is dropped
 #   without a parameter that says so.

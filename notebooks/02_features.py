@@ -43,11 +43,12 @@ plot_feature_groups(feature_table());
 # People differ: one speaks louder, another sits further back. The paper therefore
 # z-scores each feature per participant (session × speaker id) before the min–max scaling.
 # Below are a few features for some participants of one training set: the per-participant
-# offsets vanish after the z-score. The statistics come from training rows only; a
-# participant with no training row (every participant of the holdout session) is scaled
-# with the training set's overall mean and std (`UNSEEN="global"`), so nothing about the
-# evaluated rows is used. `UNSEEN="own"` would use their own rows' statistics instead: no
-# labels, but the evaluated rows' feature values, as a robot normalising online would.
+# offsets vanish after the z-score. A training participant's statistics come from their
+# training rows. A participant with no training row (every participant of the holdout
+# session) is z-scored with the statistics of their own utterances (`UNSEEN="own"`, the
+# paper's "for each participant": no label is read, only feature values, as a robot
+# normalising a new group would); `UNSEEN="global"` gives them the training set's overall
+# mean and std instead. The models chapter scores the holdout both ways.
 #
 # The dataset's `kinect_spine_x*` features are float noise (their spread is below
 # 10⁻⁶ m): a per-participant z-score would blow that noise up to unit variance, so the
@@ -83,19 +84,28 @@ plot_set_counts(counts);
 # The holdout session drawn for each seed and group of sessions:
 
 # %%
-holdouts = {group: [s.info["holdout_session"] for s in runner.splits(group)] for group in ("2-person", "3-person", "all")}
+holdouts = runner.holdout_table()
 holdouts
 
 # %%
 results.record("02_features", set_counts=counts, holdouts=holdouts,
                eligible_holdouts=len(runner.splitter.eligible_sessions(rows)),
                balancing_feature=runner.ranking("all", 0, "three_class")[0]);
+train_counts = counts[(counts["task"] == "three_class") & (counts["set"] == "train")].set_index("class")["count"]
+results.glue("02_features", n_features=len(FEATURE_COLUMNS), eligible=len(runner.splitter.eligible_sessions(rows)),
+             n_train=int(train_counts.sum()), share_not_appropriate=float(train_counts["not appropriate"] / train_counts.sum()),
+             n_test=int(counts.query("task == 'three_class' and set == 'test'")["count"].sum()),
+             n_holdout=int(counts.query("task == 'three_class' and set == 'holdout'")["count"].sum()),
+             balancing_feature=runner.ranking("all", 0, "three_class")[0]);
 
 # %% [markdown]
 # ## Recap
-# - 88 features: acoustic ones of the speaker, Kinect ones of the speaker and of the
-#   listeners, over the 2 s before and after the utterance's end.
-# - Normalisation is fitted on training rows only, per participant; holdout participants
-#   get the training set's overall statistics unless `UNSEEN="own"`.
-# - The split is the paper's; balancing happens inside each fit, so no duplicate ever
-#   reaches a validation, test or holdout set.
+# - {glue:text}`n_features` features: acoustic ones of the speaker, Kinect ones of the
+#   speaker and of the listeners, over the 2 s before and after the utterance's end.
+# - The first seed's split of all sessions trains on {glue:text}`n_train` utterances
+#   ({glue:text}`share_not_appropriate:.0%` *not appropriate*) and evaluates on a balanced
+#   test set of {glue:text}`n_test` and a balanced holdout of {glue:text}`n_holdout`; the
+#   holdout is drawn from {glue:text}`eligible` sessions with every class.
+# - The balancing reads {glue:text}`balancing_feature`, the forward selection's first
+#   feature on that split's training rows; it happens inside each fit, so no duplicate
+#   ever reaches a validation, test or holdout set.

@@ -366,3 +366,24 @@ def plot_reproduction(comparison: pd.DataFrame) -> plt.Figure:
     sns.despine(fig)
     fig.tight_layout(rect=(0, 0, 0.85, 1))
     return fig
+
+
+def plot_replay(timeline: pd.DataFrame, title: str = "") -> plt.Figure:
+    """A replayed session: the annotation of each utterance (coloured band), the model's
+    probability of a change (line) and where the model and the robot's rule said "change"."""
+    fig, ax = plt.subplots(figsize=(11, 3.2))
+    end = timeline["end"] - timeline["start"].min()
+    for label, rows in timeline.groupby("label"):
+        ax.bar(end[rows.index], 1.0, width=2.0, bottom=-0.05, color=LABEL_COLORS.get(label, "0.8"), alpha=0.35,
+               label=f"annotated {label}")
+    ax.plot(end, timeline["p_change"], color="0.2", lw=1, label="model: P(change)")
+    said = timeline["decision"] != "not appropriate"
+    rule = timeline["rule"] != "not appropriate"
+    ax.plot(end[said], np.full(said.sum(), 1.05), "v", color="#8C5A9E", ms=6, label="model says change")
+    ax.plot(end[rule], np.full(rule.sum(), 1.12), "s", color="0.4", ms=4, label="rule says change")
+    ax.set(xlabel="time of the utterance's end from the session's start (s)", ylabel="P(change)", ylim=(-0.05, 1.2),
+           title=title or "replayed session")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=3, frameon=False, fontsize=8)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig

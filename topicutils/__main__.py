@@ -1,0 +1,7 @@
+"""``python -m topicutils``: see :mod:`topicutils.cli`."""
+
+import sys
+
+from topicutils.cli import main
+
+sys.exit(main())

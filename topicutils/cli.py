@@ -1,0 +1,118 @@
+"""``python -m topicutils``: train a moderator, replay a session through it, or drive it
+with JSON lines, as a robot's process (a ROS node, say) would.
+
+    python -m topicutils train --out moderator.skops --exclude 2022-06-29_08-18-34
+    python -m topicutils replay 2022-06-29_08-18-34 --model moderator.skops --plot replay.png
+    python -m topicutils decide --model moderator.skops --participants p1 p2 < utterances.jsonl
+
+``decide`` reads one JSON object per line: an utterance (its features, ``participant``,
+``amount_speech``, ``duration_pause``), or ``{"discussion": [ids]}`` to begin a discussion. It
+writes one JSON object per line: the decision, or ``{"error": …, "line": n}`` for a line
+it cannot take, and goes on with the next.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from topicutils.moderator import Moderator, ModeratorError
+
+
+def _train(args) -> int:
+    from topicutils.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.moderator import train_moderator
+
+    utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
+    sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
+    moderator = train_moderator(utterances, model=args.model, task=args.task, features=args.features,
+                                sessions=sessions, quick=args.quick, threshold=args.threshold,
+                                random_state=args.seed, n_jobs=args.n_jobs)
+    moderator.save(args.out)
+    if args.onnx:
+        moderator.to_onnx(args.onnx)
+    meta = moderator.metadata
+    print(f"{args.out}: {args.model} on {args.task}, {len(meta['training_sessions'])} sessions, "
+          f"CV macro F1 {meta['cv_macro_f1']:.3f}")
+    return 0
+
+
+def _replay(args) -> int:
+    from topicutils.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.replay import judge, replay
+
+    utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
+    session = utterances[utterances["session"] == args.session]
+    if session.empty:
+        raise ModeratorError(f"session {args.session!r} is not in the {args.variant} data")
+    timeline = replay(Moderator.load(args.model), session)
+    print(timeline.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
+    for who in ("decision", "rule"):
+        print(("model" if who == "decision" else "rule ") + ": " + json.dumps(judge(timeline, who)))
+    if args.plot:
+        from topicutils.plots import plot_replay
+
+        plot_replay(timeline, f"session {args.session}").savefig(args.plot, dpi=120)
+        print(f"plot written to {args.plot}")
+    return 0
+
+
+def _clean(value):
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _decide(args) -> int:
+    moderator = Moderator.load(args.model)
+    if args.participants:
+        moderator.start(args.participants)
+    for number, line in enumerate(sys.stdin, 1):
+        if not line.strip():
+            continue
+        try:
+            message = json.loads(line)  # NaN and Infinity parse, and the moderator refuses them
+            if isinstance(message, dict) and "discussion" in message:
+                moderator.start(message["discussion"])
+                reply = {"discussion": [str(p) for p in message["discussion"]]}
+            else:
+                reply = moderator.decide(message).as_dict()
+        except json.JSONDecodeError as error:
+            reply = {"error": f"not JSON: {error.msg} at column {error.colno}", "line": number}
+        except ModeratorError as error:
+            reply = {"error": str(error), "line": number}
+        print(json.dumps({k: _clean(v) for k, v in reply.items()}), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m topicutils", description=__doc__.split("\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    train = commands.add_parser("train", help="train a moderator and write it to a file")
+    train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
+    train.add_argument("--model", default="RF", help="DT, RF or SVM (default RF)")
+    train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
+    train.add_argument("--features", default="all", help="all, acoustic or kinect")
+    which = train.add_mutually_exclusive_group()
+    which.add_argument("--sessions", nargs="*", help="train on these sessions only")
+    which.add_argument("--exclude", nargs="*", help="train on every session but these")
+    train.add_argument("--onnx", help="also write the model and its preprocessing as ONNX to this file")
+    train.add_argument("--quick", action="store_true", help="the model's quick grid")
+    train.add_argument("--threshold", type=float, help="say change when P(change) reaches this (binary tasks)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--n-jobs", type=int, default=None)
+    train.add_argument("--variant", default="paper", choices=["paper", "public"])
+    again = commands.add_parser("replay", help="replay a session through a moderator trained without it")
+    again.add_argument("session")
+    again.add_argument("--model", required=True)
+    again.add_argument("--plot", help="save the replay's figure to this file")
+    again.add_argument("--variant", default="paper", choices=["paper", "public"])
+    decide = commands.add_parser("decide", help="JSON lines of utterances on stdin, one decision per line on stdout")
+    decide.add_argument("--model", required=True)
+    decide.add_argument("--participants", nargs="*", help="start a discussion among these ids")
+    args = parser.parse_args(argv)
+    try:
+        return {"train": _train, "replay": _replay, "decide": _decide}[args.command](args)
+    except ModeratorError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
