@@ -16,3 +16,6 @@ parts:
       - file: book/notebooks/06_sequential
       - file: book/notebooks/07_feature_sets
       - file: book/notebooks/08_feature_importance
+  - caption: Beyond the paper
+    chapters:
+      - file: book/notebooks/10_moderator

@@ -15,7 +15,7 @@
 
 # %%
 from topicutils import results
-from topicutils.cache import code_fingerprint
+from topicutils.cache import module_fingerprints
 from topicutils.plots import plot_reproduction
 from topicutils.reproduction import FULL_RECORD, by_table, compare, largest_differences, load_record, provenance
 
@@ -28,13 +28,13 @@ RECORD: str = ""  # a run's record to read; "": the committed full run
 # %%
 results.reset("00_reproduction")
 record = load_record(RECORD or FULL_RECORD)
-made = provenance(record, code_fingerprint())
+made = provenance(record, module_fingerprints())
 made
 
 # %% [markdown]
-# `current` says whether the package's computing code is still the code that made the
-# record (a fingerprint of its modules, comments aside); when it is not, the chapters of
-# this build may differ from the numbers below until the full run is made again.
+# `changed` lists the package's computing modules whose code (comments and docstrings
+# aside) differs from the code that made the record: where it is not empty, the chapters
+# of this build may differ from the numbers below until the full run is made again.
 
 # %% [markdown]
 # ## Every published cell, ours against the paper's
@@ -60,7 +60,8 @@ largest_differences(comparison, 12).round(3)
 # %%
 test, holdout = (comparison[comparison["set"] == s] for s in ("test", "holdout"))
 results.record("00_reproduction", comparison=comparison, by_table=summary, provenance=made)
-results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], minutes=made["minutes"],
+changed = "unknown (the record names no modules)" if made["changed"] is None else ", ".join(made["changed"]) or "none"
+results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], minutes=made["minutes"], changed=changed,
              seeds=made["seeds"] or 0, cells=len(comparison), have=int(comparison["ours"].notna().sum()),
              within=float(comparison["within_spread"].mean()),
              test_within=float(test["within_spread"].mean()), holdout_within=float(holdout["within_spread"].mean()),
@@ -72,7 +73,8 @@ results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], mi
 # - The record was made at commit {glue:text}`commit` on {glue:text}`date`, over
 #   {glue:text}`seeds` seeds, in {glue:text}`minutes` minutes of notebooks on two cores.
 #   It has {glue:text}`have` of the paper's {glue:text}`cells` published cells;
-#   {glue:text}`within:.0%` of them lie within our spread.
+#   {glue:text}`within:.0%` of them lie within our spread. Computing modules changed
+#   since the record was made: {glue:text}`changed`.
 # - Test sets: mean difference {glue:text}`test_difference:+.3f` (mean absolute
 #   {glue:text}`test_abs:.3f`), {glue:text}`test_within:.0%` within spread. Holdout
 #   sessions: {glue:text}`holdout_difference:+.3f` (absolute {glue:text}`holdout_abs:.3f`),

@@ -13,7 +13,7 @@ import pytest
 
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import feature_set
-from topicutils.moderator import Moderator, ModeratorError, OnlineStats, train_moderator
+from topicutils.moderator import FixedStats, Moderator, ModeratorError, OnlineStats, train_moderator
 from topicutils.replay import judge, replay, topic_ends
 
 HELD_OUT = "2022-06-29_08-18-34"
@@ -141,3 +141,38 @@ def test_the_onnx_export_gives_the_same_probabilities(moderator, tmp_path):
     expected = moderator.inference.predict_proba(pd.DataFrame(z.astype(float), columns=moderator.features))
     np.testing.assert_allclose(probabilities, expected, atol=1e-5)
     assert list(label) == list(np.asarray(moderator.classes)[expected.argmax(axis=1)])
+
+
+def test_offline_normalisation_uses_the_whole_session_and_online_does_not(moderator, utterances):
+    session = utterances[utterances["session"] == HELD_OUT].sort_values("end")  # the order replay decides in
+    online, offline = replay(moderator, session), replay(moderator, session, offline=True)
+    assert len(online) == len(offline) and not np.allclose(online["p_change"], offline["p_change"])
+    later = session.iloc[len(session) // 2:]  # online, the first half's decisions do not depend on the second half
+    changed = pd.concat([session.iloc[:len(session) // 2], later.assign(**{c: later[c] * 3 for c in moderator.features})])
+    np.testing.assert_allclose(replay(moderator, changed)["p_change"].iloc[:len(session) // 2],
+                               online["p_change"].iloc[:len(session) // 2])
+
+
+def test_online_statistics_end_where_the_offline_ones_are():
+    x = np.random.default_rng(1).normal(3, 2, size=(30, 4))
+    online = OnlineStats(np.zeros(4), np.ones(4), prior_weight=0)  # no prior: only the speaker's utterances
+    for row in x:
+        online.update(row)
+    offline = FixedStats(x)  # the paper's: the whole session at once
+    np.testing.assert_allclose(online.mean, offline.mean)
+    np.testing.assert_allclose(online.zscore(x[-1]), offline.zscore(x[-1]))  # the session's last utterance
+
+
+def test_the_onnx_backend_decides_as_scikit_learn_does_and_the_rule_as_its_class(moderator, utterances):
+    from topicutils.baselines import SpeechPauseHeuristic
+
+    session = utterances[utterances["session"] == HELD_OUT].sort_values("end")
+    sklearn_run = replay(moderator, session)
+    fast = Moderator(moderator.features, moderator.classes, moderator.task, moderator.inference, moderator.prior_mean,
+                     moderator.prior_var, moderator.constant, moderator.prior_weight, None, moderator.metadata).use_onnx()
+    onnx_run = replay(fast, session)
+    assert fast.backend == "onnx" and moderator.backend == "sklearn"
+    np.testing.assert_allclose(onnx_run["p_change"], sklearn_run["p_change"], atol=1e-5)
+    rule = SpeechPauseHeuristic().fit(None).predict(utterances)
+    mine = [moderator._rule_decision(s, p) for s, p in zip(utterances["amount_speech"], utterances["duration_pause"])]
+    assert list(rule) == mine

@@ -22,7 +22,7 @@ REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 
 def test_there_are_notebooks():
     assert [s.stem for s in SOURCES] == ["00_reproduction", "01_data", "02_features", "03_models", "04_baselines", "05_two_step",
-                                         "06_sequential", "07_feature_sets", "08_feature_importance"]
+                                         "06_sequential", "07_feature_sets", "08_feature_importance", "10_moderator"]
 
 
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
@@ -152,9 +152,21 @@ def check_00_reproduction(recorded, data_dir):
     assert recap["seeds"] == 5 and abs(recap["test_difference"]) < 0.05  # on the test sets, close to the paper
 
 
+def check_10_moderator(recorded, data_dir):
+    per_session = _records(recorded, "per_session").pivot(index="holdout_session", columns="model", values="f1_macro")
+    assert len(per_session) == 6 and set(per_session.columns) == {"online", "offline", "rule"}
+    summary = _records(recorded, "summary").set_index("model")
+    assert summary.loc["online", "f1_macro"] > summary.loc["rule", "f1_macro"]  # a broken model would not beat the rule
+    comparison = _records(recorded, "comparison").set_index("model")
+    assert comparison.loc["online", "wins"] > comparison.loc["online", "losses"]
+    assert summary.loc["online", "caught_share"] > summary.loc["rule", "caught_share"]
+    assert recorded["metadata"]["training_sessions"] and "2022-06-29_08-18-34" not in recorded["metadata"]["training_sessions"]
+
+
 CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
           "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
-          "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance}
+          "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance,
+          "10_moderator": check_10_moderator}
 
 
 @pytest.fixture(scope="module")

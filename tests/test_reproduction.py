@@ -55,3 +55,11 @@ def test_a_record_that_is_not_one_gets_a_clear_error(tmp_path):
     old.write_text(json.dumps({"commit": "x", "chapters": {}}))
     with pytest.raises(RecordError, match="no chapter records"):
         load_record(old)
+
+
+def test_the_provenance_names_the_modules_changed_since_the_record():
+    from topicutils.reproduction import provenance
+    record = _record() | {"modules": {"experiments": "a", "splits": "b"}}
+    made = provenance(record, {"experiments": "a", "splits": "c", "evaluate": "d"})
+    assert made["changed"] == ["evaluate", "splits"] and made["commit"] == "abc1234"
+    assert provenance(_record(), {"experiments": "a"})["changed"] is None  # an older record names no modules

@@ -15,13 +15,18 @@ Modules, one concept each:
 - :mod:`topicutils.selection` – forward greedy feature selection;
 - :mod:`topicutils.models`, :mod:`topicutils.baselines`, :mod:`topicutils.recurrent` – the models;
 - :mod:`topicutils.search` – the grid search that trains all recurrent fits at once;
+- :mod:`topicutils.stacked`, :mod:`topicutils.mlp` – many small torch networks trained as one; the MLP;
 - :mod:`topicutils.experiments` – the experiment runner and its cached, tidy results;
 - :mod:`topicutils.tables`, :mod:`topicutils.reference` – our scores beside the paper's;
 - :mod:`topicutils.importance` – selection curves and SHAP values;
 - :mod:`topicutils.describe` – the summary tables of the data chapter;
 - :mod:`topicutils.plots` – the figures of the book;
 - :mod:`topicutils.results` – the numbers each notebook records;
-- :mod:`topicutils.execute` – running the notebooks headless with papermill.
+- :mod:`topicutils.execute` – running the notebooks headless with papermill;
+- :mod:`topicutils.cache`, :mod:`topicutils.evaluate` – atomic writes and the code fingerprint; scoring;
+- :mod:`topicutils.reproduction` – every published cell beside ours, from a full run's record;
+- :mod:`topicutils.moderator`, :mod:`topicutils.replay`, :mod:`topicutils.cli` – the decision model a
+  robot runs, a session replayed through it, and ``python -m topicutils``.
 """
 
 __version__ = "0.1.0"

@@ -31,16 +31,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import sklearn
+from imblearn.pipeline import Pipeline as ImbPipeline
 from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from topicutils.baselines import SpeechPauseHeuristic
 from topicutils.features import feature_set
 from topicutils.models import model as model_spec
-from topicutils.preprocessing import make_preprocessor
+from topicutils.preprocessing import make_preprocessor, preprocessing_steps
 from topicutils.sampling import make_balancer
 from topicutils.search import FoldGridSearchCV
-from topicutils.tasks import NOT_APPROPRIATE, task as get_task
+from topicutils.selection import forward_selection
+from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
+from topicutils.tasks import task as get_task
 
 #: Version of the saved file's layout; a file of another version is refused.
 FORMAT = 1
@@ -99,6 +102,19 @@ class OnlineStats:
         return (x - self.mean) / np.where(std > 0, std, 1.0)
 
 
+class FixedStats(OnlineStats):
+    """A participant's mean and spread from all their utterances, fixed (the offline
+    normalisation of the paper); :meth:`update` changes nothing."""
+
+    def __init__(self, values: np.ndarray):
+        self.weight = np.full(values.shape[1], float(len(values)))
+        self.mean = np.nanmean(values, axis=0)
+        self.sum_squares = np.nanvar(values, axis=0) * len(values)
+
+    def update(self, x: np.ndarray) -> None:
+        pass
+
+
 @dataclass
 class Moderator:
     """A trained decision model with online per-participant normalisation.
@@ -122,15 +138,37 @@ class Moderator:
     def __post_init__(self):
         self._session: dict[str, OnlineStats] | None = None
         self._rule = SpeechPauseHeuristic().fit(None)
+        self._onnx = None  # an ONNX Runtime session, once use_onnx() is called
+
+    def use_onnx(self) -> "Moderator":
+        """Decide with ONNX Runtime on the exported graph (:meth:`to_onnx`) instead of
+        scikit-learn: the same probabilities to float precision, in a fraction of the time."""
+        import onnxruntime
+
+        self._onnx = onnxruntime.InferenceSession(self._onnx_graph().SerializeToString(),
+                                                  providers=["CPUExecutionProvider"])
+        return self
+
+    @property
+    def backend(self) -> str:
+        """``"onnx"`` after :meth:`use_onnx`, else ``"sklearn"``."""
+        return "sklearn" if self._onnx is None else "onnx"
 
     # -- a discussion ----------------------------------------------------------------
-    def start(self, participants) -> "Moderator":
+    def start(self, participants, whole_session: pd.DataFrame | None = None) -> "Moderator":
         """Begin a discussion among ``participants`` (their ids): everybody's statistics
-        start from the training population's."""
+        start from the training population's and follow their utterances. Given
+        ``whole_session`` (its rows, with ``participant`` and the features), each
+        participant is z-scored with the statistics of all their utterances in it instead,
+        as the paper does offline: a robot cannot, but it measures what going online costs."""
         participants = [str(p) for p in participants]
         if not participants:
             raise ModeratorError("start() needs the ids of the participants of the discussion")
         self._session = {p: OnlineStats(self.prior_mean, self.prior_var, self.prior_weight) for p in participants}
+        if whole_session is not None:
+            for participant, rows in whole_session.groupby(whole_session["participant"].astype(str)):
+                if participant in self._session:
+                    self._session[participant] = FixedStats(rows[self.features].to_numpy(float))
         return self
 
     def decide(self, utterance) -> Decision:
@@ -144,11 +182,20 @@ class Moderator:
         stats = self._session[speaker]
         stats.update(values)
         z = np.where(self.constant, 0.0, stats.zscore(values))
-        probabilities = self.inference.predict_proba(pd.DataFrame([z], columns=self.features))[0]
+        if self._onnx is None:
+            probabilities = self.inference.predict_proba(pd.DataFrame([z], columns=self.features))[0]
+        else:
+            probabilities = self._onnx.run(["probabilities"], {"X": z[None].astype(np.float32)})[0][0]
         by_class = dict(zip(self.classes, map(float, probabilities)))
         decision = self._choose(by_class)
-        rule = str(self._rule.predict(pd.DataFrame([rule_inputs]))[0])
-        return Decision(decision, by_class, rule, decision != NOT_APPROPRIATE)
+        return Decision(decision, by_class, self._rule_decision(**rule_inputs), decision != NOT_APPROPRIATE)
+
+    def _rule_decision(self, amount_speech: float, duration_pause: float) -> str:
+        """The speech-and-pause rule on one utterance: SpeechPauseHeuristic.predict's test
+        on scalars (a one-row table would cost more than the model; tests hold them equal)."""
+        pause = 0.0 if not math.isfinite(duration_pause) else duration_pause
+        change = amount_speech >= self._rule.speech and pause >= self._rule.pause
+        return APPROPRIATE_OR_NEEDED if change else NOT_APPROPRIATE
 
     def _choose(self, probabilities: dict[str, float]) -> str:
         if self.threshold is None or len(self.classes) != 2:
@@ -199,19 +246,21 @@ class Moderator:
         sio.dump(state, path)
         return path
 
+    def _onnx_graph(self):
+        from skl2onnx import to_onnx
+
+        model = self.inference.named_steps["model"]
+        return to_onnx(self.inference, np.zeros((1, len(self.features)), dtype=np.float32),
+                       options={id(model): {"zipmap": False}}, target_opset=17)
+
     def to_onnx(self, path) -> Path:
         """Write the pipeline after the z-score (imputation, min–max, model) as an ONNX
         graph (skl2onnx): input ``X``, float32 z-scores (rows × features, in
         :attr:`features` order); outputs ``label`` and ``probabilities`` (in :attr:`classes`
         order). The online z-score, a few lines of arithmetic, stays with the caller
         (:class:`OnlineStats`)."""
-        from skl2onnx import to_onnx
-
-        model = self.inference.named_steps["model"]
-        graph = to_onnx(self.inference, np.zeros((1, len(self.features)), dtype=np.float32),
-                        options={id(model): {"zipmap": False}}, target_opset=17)
         path = Path(path)
-        path.write_bytes(graph.SerializeToString())
+        path.write_bytes(self._onnx_graph().SerializeToString())
         return path
 
     @classmethod
@@ -255,8 +304,6 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = 
     preprocessing and balancing, the model's grid searched by 5-fold CV on macro F1 (the
     quick grid if ``quick``), then refitted on every training row. ``balance_on`` is the
     feature the balancing reads (default: the first of a forward selection)."""
-    from topicutils.selection import forward_selection
-
     spec = model_spec(model)
     if spec.kind != "learned" or spec.inputs != "aggregated" or spec.stacked:
         raise ModeratorError(f"a moderator is trained from a scikit-learn model on the aggregated features; "
@@ -271,9 +318,6 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = 
     if balance_on is None:
         prepared = make_preprocessor(columns).fit_transform(X)
         balance_on = forward_selection(prepared, y, 1, cv=5, random_state=random_state, n_jobs=n_jobs)["feature"].iloc[0]
-    from imblearn.pipeline import Pipeline as ImbPipeline
-    from topicutils.preprocessing import preprocessing_steps
-
     pipe = ImbPipeline(preprocessing_steps(columns) + [("balance", make_balancer(balance_on, random_state=random_state)),
                                                         ("model", spec.make(random_state))]).set_output(transform="pandas")
     folds = StratifiedKFold(5, shuffle=True, random_state=random_state)

@@ -387,3 +387,27 @@ def plot_replay(timeline: pd.DataFrame, title: str = "") -> plt.Figure:
     sns.despine(ax=ax)
     fig.tight_layout()
     return fig
+
+
+def plot_replay_summary(per_session: pd.DataFrame) -> plt.Figure:
+    """Per replayed session: step 1's macro F1 of the online and offline moderator and of
+    the rule (left, sessions sorted by the online score, shape by group size), and the
+    share of topic ends caught against the share of untimely changes (right)."""
+    colors = {"online": "#8C5A9E", "offline": "#4C72B0", "rule": "0.5"}
+    markers = {2: "o", 3: "^"}
+    order = per_session[per_session["model"] == "online"].sort_values("f1_macro")["holdout_session"].tolist()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 0.28 * len(order) + 2.2), gridspec_kw={"width_ratios": [3, 2]})
+    for way, rows in per_session.groupby("model", sort=False):
+        for size, part in rows.groupby("group_size"):
+            left.scatter(part["f1_macro"], [order.index(s) for s in part["holdout_session"]], color=colors.get(way),
+                         marker=markers.get(size, "s"), s=28, label=f"{way}, {size}-person")
+        right.scatter(rows["untimely_share"], rows["caught_share"], color=colors.get(way), s=24, alpha=0.8, label=way)
+    left.set(yticks=range(len(order)), yticklabels=order, xlabel="step 1 macro F1 (natural mix)", title="per session")
+    left.tick_params(axis="y", labelsize=7)
+    right.set(xlabel="untimely changes (share of 'not appropriate')", ylabel="topic ends caught (share)",
+              xlim=(-0.02, 1.02), ylim=(-0.02, 1.05), title="catching topic ends vs interrupting")
+    handles, labels = left.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=6, frameon=False, fontsize=8)
+    sns.despine(fig)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig

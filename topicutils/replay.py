@@ -18,16 +18,18 @@ from topicutils.tasks import NOT_APPROPRIATE
 TIMELINE_COLUMNS = ["utterance", "start", "end", "participant", "label", "decision", "p_change", "rule"]
 
 
-def replay(moderator: Moderator, session: pd.DataFrame) -> pd.DataFrame:
+def replay(moderator: Moderator, session: pd.DataFrame, offline: bool = False) -> pd.DataFrame:
     """Decide after every utterance of one session (rows of :func:`load_utterances`, in
-    time order), refusing a moderator trained on that session."""
+    time order), refusing a moderator trained on that session. ``offline`` z-scores each
+    participant with all their utterances in the session (the paper's way), not online."""
+    if session.empty or session["session"].nunique() != 1:
+        raise ModeratorError("replay one session at a time (got "
+                             f"{session['session'].nunique() if len(session) else 'no'} sessions)")
     name = str(session["session"].iloc[0])
-    if session["session"].nunique() != 1:
-        raise ModeratorError("replay one session at a time")
     if name in moderator.metadata.get("training_sessions", []):
         raise ModeratorError(f"the moderator was trained on session {name}: replay it on a session it has not seen")
     rows = session.sort_values("end")
-    moderator.start(rows["participant"].unique())
+    moderator.start(rows["participant"].unique(), rows if offline else None)
     records = []
     for i, (_, row) in enumerate(rows.iterrows()):
         decision = moderator.decide(row)
@@ -62,3 +64,37 @@ def judge(timeline: pd.DataFrame, column: str = "decision") -> dict:
             "topic_ends": len(ends), "caught": len(lags), "caught_share": len(lags) / max(len(ends), 1),
             "mean_lag_utterances": float(np.mean(lags)) if lags else float("nan"),
             "mean_lag_seconds": float(np.mean(seconds)) if seconds else float("nan")}
+
+
+def _scores(timeline: pd.DataFrame, column: str) -> dict:
+    """Step 1's macro F1 of a column of decisions, and how they fare (:func:`judge`)."""
+    from sklearn.metrics import f1_score
+
+    truth = np.where(timeline["label"].to_numpy(dtype=str) == NOT_APPROPRIATE, 0, 1)
+    said = np.where(timeline[column].to_numpy(dtype=str) == NOT_APPROPRIATE, 0, 1)
+    return {"f1_macro": float(f1_score(truth, said, average="macro", labels=[0, 1], zero_division=0)), **judge(timeline, column)}
+
+
+def replay_every_session(utterances: pd.DataFrame, sessions=None, progress: bool = True, **training) -> tuple[dict, pd.DataFrame]:
+    """Leave each session out in turn: train a moderator on the others (``training``: as
+    :func:`topicutils.moderator.train_moderator` takes it), replay the session online and
+    offline; return the online timelines by session and one row per session and way of
+    deciding (column ``model``: ``online``, ``offline``, ``rule``) with its scores, in the
+    runner's columns (``task``, ``holdout_session``, ``f1_macro``: :mod:`topicutils.sessionwise` reads them)."""
+    from tqdm.auto import tqdm
+
+    from topicutils.moderator import train_moderator
+
+    sessions = sorted(utterances["session"].unique()) if sessions is None else list(sessions)
+    timelines, rows = {}, []
+    for name in tqdm(sessions, desc="sessions replayed", disable=not progress):
+        others = sorted(set(utterances["session"]) - {name})
+        moderator = train_moderator(utterances, sessions=others, **training)
+        session = utterances[utterances["session"] == name]
+        online, offline = replay(moderator, session), replay(moderator, session, offline=True)
+        timelines[name] = online
+        size = int(session["group_size"].iloc[0])
+        for way, timeline, column in (("online", online, "decision"), ("offline", offline, "decision"),
+                                      ("rule", online, "rule")):
+            rows.append(dict(task="step1", holdout_session=name, group_size=size, model=way, **_scores(timeline, column)))
+    return timelines, pd.DataFrame(rows)

@@ -89,10 +89,13 @@ def largest_differences(comparison: pd.DataFrame, n: int = 10) -> pd.DataFrame:
                                        "ours_std", "paper", "paper_std", "difference"]].reset_index(drop=True)
 
 
-def provenance(record: dict, code: str | None = None) -> dict:
-    """What made the record (commit, date, machine, wall time) and whether the computing
-    code is still the one that made it (``code``: today's fingerprint)."""
+def provenance(record: dict, modules: dict[str, str] | None = None) -> dict:
+    """What made the record (commit, date, machine, wall time) and which computing modules
+    have changed since (``modules``: today's fingerprints, by module; ``changed`` is None
+    where the record names none)."""
+    made_with = record.get("modules")
+    changed = None if modules is None or made_with is None else \
+        sorted(name for name in set(modules) | set(made_with) if modules.get(name) != made_with.get(name))
     return dict(commit=record.get("commit", "?"), date=record.get("date", "?"), cores=record.get("cores"),
                 complete=bool(record.get("complete")), minutes=round(record.get("total_seconds", float("nan")) / 60, 1),
-                seeds=record["records"].get("03_models", {}).get("n_seeds"),
-                current=None if code is None else record.get("code") == code)
+                seeds=record["records"].get("03_models", {}).get("n_seeds"), changed=changed)

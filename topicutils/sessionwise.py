@@ -1,0 +1,80 @@
+"""Statistics of a session-wise evaluation: each session held out in turn, scored on its
+natural mix of classes, summarised over sessions with bootstrap confidence intervals, and
+compared session by session with a baseline.
+
+The unit of a robot's deployment is a group, so the unit here is a session: a mean over
+sessions weighs every group alike, the bootstrap resamples sessions (not utterances, which
+are not independent within a group), and the paired comparison asks in how many groups a
+model does better than the robot's rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.stats import wilcoxon
+
+from topicutils.tasks import NOT_APPROPRIATE
+
+
+def per_session(results: pd.DataFrame, metric: str = "f1_macro") -> pd.DataFrame:
+    """One row per model, task and held-out session: the mean of ``metric`` over the fold
+    models (rows of :meth:`ExperimentRunner.run` with a :class:`SessionSplit`)."""
+    held = results[results["set"] == "holdout"]
+    return (held.groupby(["task", "model", "holdout_session"], sort=False)[metric].mean()
+            .rename(metric).reset_index())
+
+
+def bootstrap_ci(values, n_resamples: int = 2000, level: float = 0.95, random_state: int = 0) -> tuple[float, float]:
+    """Percentile interval of the mean of ``values`` (one per session), resampling sessions."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2:
+        raise ValueError(f"a bootstrap over sessions needs at least two sessions, got {len(values)}")
+    rng = np.random.default_rng(random_state)
+    means = values[rng.integers(len(values), size=(n_resamples, len(values)))].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    return float(np.percentile(means, tail)), float(np.percentile(means, 100 - tail))
+
+
+def summarise(scores: pd.DataFrame, metric: str = "f1_macro", **bootstrap) -> pd.DataFrame:
+    """Per task and model: the mean over sessions, its bootstrap CI and the number of sessions."""
+    rows = []
+    for (task_name, model), part in scores.groupby(["task", "model"], sort=False):
+        low, high = bootstrap_ci(part[metric], **bootstrap)
+        rows.append(dict(task=task_name, model=model, mean=float(part[metric].mean()), ci_low=low, ci_high=high,
+                         sessions=len(part)))
+    return pd.DataFrame(rows)
+
+
+def paired_comparison(scores: pd.DataFrame, baseline: str, metric: str = "f1_macro") -> pd.DataFrame:
+    """Each model against ``baseline`` on the sessions both were scored on, per task: wins,
+    ties, losses, the mean difference and the Wilcoxon signed-rank test's p-value."""
+    rows = []
+    for task_name, part in scores.groupby("task", sort=False):
+        wide = part.pivot(index="holdout_session", columns="model", values=metric)
+        if baseline not in wide:
+            continue
+        for model in (m for m in wide.columns if m != baseline):
+            pair = wide[[model, baseline]].dropna()
+            difference = pair[model] - pair[baseline]
+            p = wilcoxon(difference).pvalue if (difference != 0).any() else 1.0
+            rows.append(dict(task=task_name, model=model, baseline=baseline, sessions=len(pair),
+                             wins=int((difference > 0).sum()), ties=int((difference == 0).sum()),
+                             losses=int((difference < 0).sum()), mean_difference=float(difference.mean()),
+                             wilcoxon_p=float(p)))
+    return pd.DataFrame(rows)
+
+
+def chance_scores(sessions: pd.Series, labels: pd.Series, classes) -> pd.DataFrame:
+    """Expected macro F1 (over the task's ``classes``) per session of the two chance
+    baselines, from its labels alone: ``majority`` always says *not appropriate* (its F1
+    on that class is 2p / (1 + p), p the class's share; 0 on the others); ``stratified``
+    draws each decision from the session's own class mix (each class's F1 is then its
+    share, so the macro F1 is 1 / classes when every class occurs)."""
+    out = []
+    for session, part in pd.Series(np.asarray(labels, dtype=str)).groupby(np.asarray(sessions)):
+        shares = part.value_counts(normalize=True)
+        p = float(shares.get(NOT_APPROPRIATE, 0.0))
+        out.append(dict(holdout_session=session, majority=2 * p / (1 + p) / len(classes),
+                        stratified=float(shares.reindex(list(classes), fill_value=0).sum() / len(classes))))
+    return pd.DataFrame(out)
