@@ -86,7 +86,9 @@ def check_03_models(recorded, data_dir):
     by_unseen = _records(recorded, "by_unseen")  # the same models, both normalisations of the holdout
     assert by_unseen.groupby(["group", "model"])["unseen"].apply(set).eq({"own", "global"}).all()
     recap = recorded["recap"]
-    assert recap["rf_holdout"] == recap["rf_holdout_own"] != recap["rf_holdout_global"]  # the default is "own"
+    # the default is "own": the table's holdout is the own-statistics one, and the other differs
+    assert recap["rf_holdout"] == pytest.approx(recap["rf_holdout_own"], abs=1e-12)
+    assert abs(recap["rf_holdout_own"] - recap["rf_holdout_global"]) > 1e-6
 
 
 def check_04_baselines(recorded, data_dir):
