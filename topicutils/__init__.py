@@ -25,6 +25,7 @@ Modules, one concept each:
 - :mod:`topicutils.execute` – running the notebooks headless with papermill;
 - :mod:`topicutils.cache`, :mod:`topicutils.evaluate` – atomic writes and the code fingerprint; scoring;
 - :mod:`topicutils.reproduction` – every published cell beside ours, from a full run's record;
+- :mod:`topicutils.sessionwise` – statistics over held-out sessions (bootstrap, paired tests, chance);
 - :mod:`topicutils.moderator`, :mod:`topicutils.replay`, :mod:`topicutils.cli` – the decision model a
   robot runs, a session replayed through it, and ``python -m topicutils``.
 """
