@@ -18,4 +18,5 @@ parts:
       - file: book/notebooks/08_feature_importance
   - caption: Beyond the paper
     chapters:
+      - file: book/notebooks/09_generalization
       - file: book/notebooks/10_moderator

@@ -42,4 +42,5 @@ def test_an_atomic_write_that_fails_leaves_neither_a_file_nor_a_partial_one(tmp_
 
 def test_each_computing_module_has_its_own_fingerprint():
     fingerprints = cache.module_fingerprints()
-    assert set(fingerprints) == set(cache.COMPUTING_MODULES) and len(set(fingerprints.values())) == len(fingerprints)
+    assert set(fingerprints) == set(cache.RECORDED_MODULES) > set(cache.COMPUTING_MODULES)
+    assert len(set(fingerprints.values())) == len(fingerprints)

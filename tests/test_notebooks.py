@@ -22,7 +22,8 @@ REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 
 def test_there_are_notebooks():
     assert [s.stem for s in SOURCES] == ["00_reproduction", "01_data", "02_features", "03_models", "04_baselines", "05_two_step",
-                                         "06_sequential", "07_feature_sets", "08_feature_importance", "10_moderator"]
+                                         "06_sequential", "07_feature_sets", "08_feature_importance", "09_generalization",
+                                         "10_moderator"]
 
 
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
@@ -154,6 +155,28 @@ def check_00_reproduction(recorded, data_dir):
     assert recap["seeds"] == 5 and abs(recap["test_difference"]) < 0.05  # on the test sets, close to the paper
 
 
+def check_09_generalization(recorded, data_dir):
+    summary = _records(recorded, "summary")
+    means = summary.pivot(index="model", columns="task", values="mean")
+    assert recorded["sessions"] == 2 and set(summary["sessions"]) == {2}  # one held-out session per group size
+    learned = ["RF", "RF-cw", "HGB", "LR"]
+    assert set(learned + ["SPB", "majority", "stratified"]) == set(means.index)
+    assert (means.loc[learned, "step1"] > means.loc[["majority", "stratified"], "step1"].max()).all()
+    assert (means.loc[learned, "three_class"] > means.loc["stratified", "three_class"]).all()
+    assert means.loc["RF", "step1"] > means.loc["SPB", "step1"]  # a broken model would not beat the rule
+    pooled = _records(recorded, "pooled").query("task == 'step1'").set_index("model")
+    assert (pooled.loc[learned, "roc_auc"] > 0.7).all()
+    protocols = _records(recorded, "protocols").set_index(["model", "task", "protocol"])["mean"]
+    assert {"paper test", "paper holdout", "paper CV", "unseen sessions", "unseen sessions CV"} <= \
+        set(protocols.index.get_level_values("protocol"))
+    operating = _records(recorded, "operating").set_index(["model", "point"])
+    for model in learned:  # an untimely change costs more than a missed one: the chosen threshold is stricter
+        assert operating.loc[(model, "chosen"), "threshold"] >= 0.5
+        assert operating.loc[(model, "chosen"), "untimely"] <= operating.loc[(model, "one half"), "untimely"]
+    for _, part in _records(recorded, "sweep").groupby("model"):  # dearer untimely changes, fewer of them
+        assert part.sort_values("cost")["untimely"].is_monotonic_decreasing
+
+
 def check_10_moderator(recorded, data_dir):
     per_session = _records(recorded, "per_session").pivot(index="holdout_session", columns="model", values="f1_macro")
     assert len(per_session) == 6 and set(per_session.columns) == {"online", "offline", "rule"}
@@ -168,7 +191,7 @@ def check_10_moderator(recorded, data_dir):
 CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
           "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
           "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance,
-          "10_moderator": check_10_moderator}
+          "09_generalization": check_09_generalization, "10_moderator": check_10_moderator}
 
 
 @pytest.fixture(scope="module")

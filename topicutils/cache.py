@@ -21,6 +21,9 @@ from pathlib import Path
 #: that a change to a plot or a table does not throw the computed cells away).
 COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "mlp", "models", "preprocessing", "recurrent",
                      "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
+#: Modules whose code decides a chapter's numbers: the computing modules and those that
+#: score the runner's kept predictions (a run's record names each one's fingerprint).
+RECORDED_MODULES = COMPUTING_MODULES + ("generalization", "operating", "sessionwise")
 
 
 def atomic_write(path: Path, write: Callable[[Path], None], suffix: str = "") -> None:
@@ -54,10 +57,10 @@ def _code(source: str) -> str:
 
 
 def module_fingerprints() -> dict[str, str]:
-    """The fingerprint of each computing module's code, by module name."""
+    """The fingerprint of the code of each module of :data:`RECORDED_MODULES`, by name."""
     here = Path(__file__).parent
     return {name: hashlib.sha256(_code((here / f"{name}.py").read_text()).encode()).hexdigest()[:16]
-            for name in COMPUTING_MODULES}
+            for name in RECORDED_MODULES}
 
 
 def code_fingerprint() -> str:

@@ -50,6 +50,22 @@ def score_members(members, X: pd.DataFrame, y: pd.Series, sets: dict[str, np.nda
     return rows
 
 
+def ensemble_scores(members, X: pd.DataFrame, classes) -> np.ndarray:
+    """Class scores (rows, ``classes``) of several fitted members together: their mean
+    predicted probabilities, or, where a member has no ``predict_proba`` (the RBF SVM,
+    the rule), the share of members that predict each class."""
+    classes = list(classes)
+    total = np.zeros((len(X), len(classes)))
+    for member in members:
+        if hasattr(member, "predict_proba"):
+            proba = member.predict_proba(X)
+            order = [list(member.classes_).index(c) if c in member.classes_ else None for c in classes]
+            total += np.column_stack([proba[:, i] if i is not None else np.zeros(len(X)) for i in order])
+        else:
+            total += np.asarray(member.predict(X), dtype=object)[:, None] == np.asarray(classes, dtype=object)[None]
+    return total / len(members)
+
+
 class TwoStepDecision(BaseEstimator):
     """Chain the two binary steps into one three-class decision: step 1 says whether a
     change is not appropriate; if not, step 2 says whether it is appropriate or needed."""

@@ -28,6 +28,7 @@ import hashlib
 import json
 import time
 from collections import defaultdict
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
@@ -36,17 +37,17 @@ import joblib
 import numpy as np
 import pandas as pd
 from imblearn.pipeline import Pipeline
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from tqdm.auto import tqdm
 
 from topicutils.backends import client_from_env, map_batches
 from topicutils.cache import atomic_json, atomic_write, code_fingerprint
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
-from topicutils.models import CLASSIC_MODELS, SEQUENCE_MODELS, ModelSpec, model  # noqa: F401 (the chapters' lists)
+from topicutils.models import CLASSIC_MODELS, MODELS, SEQUENCE_MODELS, STRONGER_MODELS, ModelSpec, model  # noqa: F401
 from topicutils.paths import cache_dir
-from topicutils.evaluate import UNSEEN, TwoStepDecision, score_members
-from topicutils.preprocessing import SequenceScaler, make_preprocessor, preprocessing_steps
+from topicutils.evaluate import UNSEEN, TwoStepDecision, ensemble_scores, score_members
+from topicutils.preprocessing import SequenceScaler, make_preprocessor, preprocessing_steps, unseen_as
 from topicutils.search import FoldGridSearchCV, fit_searches
 from topicutils.sequences import load_sequences, sequence_column, wide_sequences
 from topicutils.profiling import timed
@@ -63,6 +64,8 @@ TWO_STEP = "two_step"
 VARIANTS = {"paper": PAPER_VARIANT, "public": {}}
 #: The groups of sessions, by name (:data:`topicutils.tasks.GROUPS` gives their sizes).
 GROUPS = tuple(GROUP_SIZES)
+#: Folds of the tuning CV inside a split's training rows (see :class:`ExperimentRunner`).
+INNER = ("stratified", "session")
 
 
 class Fitted(NamedTuple):
@@ -113,6 +116,19 @@ class ExperimentRunner:
         only on their *appropriate*/*needed* utterances), or the task's training rows only.
     min_std : float or None
         Columns below this training std are float noise and set to 0 (None: keep).
+    inner : {"stratified", "session"}
+        Folds of the tuning CV (and of the feature selection) inside a split's training
+        rows: stratified over utterances, as the paper does, or stratified and grouped by
+        session (no session in both an inner training and an inner validation fold), for
+        evaluation on unseen groups. Grouped, a validation fold's participants are
+        z-scored on their own rows of that fold, as an unseen session's are.
+    grids : dict, optional
+        Grids to search instead of the models' own, by model name (``{"GRU": {"hidden_size":
+        [16, 32]}}``), e.g. a lighter one where a study has many splits.
+    keep_predictions : bool
+        Also keep, per cell, the class scores of its fold models together on every
+        evaluated row and their out-of-fold scores on the training rows
+        (:meth:`predictions`), for metrics over rows and operating thresholds.
     n_jobs : int
         Parallel jobs of the grid search, the CV refit and the selection.
     use_cache : bool
@@ -129,6 +145,7 @@ class ExperimentRunner:
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
                  cv: int = 5, unseen: str = "own", participant_stats: str = "split", min_std: float | None = 1e-6,
+                 inner: str = "stratified", grids: dict | None = None, keep_predictions: bool = False,
                  n_jobs: int | None = None,
                  use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None, client=None):
         self.utterances = utterances.reset_index(drop=True)
@@ -138,6 +155,12 @@ class ExperimentRunner:
                              f"'task' (not {participant_stats!r})")
         self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
         self.participant_stats = participant_stats
+        if inner not in INNER:
+            raise ValueError(f"inner must be one of {INNER}, not {inner!r}")
+        self.inner, self.grids, self.keep_predictions = inner, dict(grids or {}), keep_predictions
+        unknown = set(self.grids) - set(MODELS)
+        if unknown:
+            raise ValueError(f"grids names unknown models {sorted(unknown)}; choose from {list(MODELS)}")
         self.n_jobs, self.use_cache, self.client = n_jobs, use_cache, client
         self._splits: dict[str, list[Split]] = {}
         self._rows: dict[str, pd.DataFrame] = {}
@@ -150,7 +173,8 @@ class ExperimentRunner:
         if sequences is not None:
             data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
         self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
-                         unseen=unseen, participant_stats=participant_stats, min_std=min_std, code=code_fingerprint())
+                         unseen=unseen, participant_stats=participant_stats, min_std=min_std, inner=inner,
+                         grids=self.grids, keep_predictions=keep_predictions, code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
     def rows(self, group: str) -> pd.DataFrame:
@@ -209,6 +233,22 @@ class ExperimentRunner:
                     context=X.iloc[outside] if self.participant_stats == "split" and len(outside) else None,
                     unseen_rows=unseen_rows if len(unseen_rows) else None)
 
+    def inner_folds(self, group: str, split: int, task_name: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The tuning CV's folds ``(training, validation)``, as positions within the
+        task's training rows of a split (see ``inner``)."""
+        view, _, y = self.task_data(group, split, task_name, [])
+        y_train = y.iloc[view.train].astype(str).to_numpy()
+        if self.inner == "stratified":
+            folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
+            return list(folds.split(np.zeros(len(y_train)), y_train))
+        sessions = self.rows(group)["session"].to_numpy()[view.train]
+        folds = StratifiedGroupKFold(self.cv, shuffle=True, random_state=view.seed)
+        return list(folds.split(np.zeros(len(y_train)), y_train, groups=sessions))
+
+    def _selection_groups(self, group: str, view: Split):
+        """Each training row's session where the inner folds group by session, else None."""
+        return self.rows(group)["session"].to_numpy()[view.train] if self.inner == "session" else None
+
     # -- caching ---------------------------------------------------------------------
     def _cache_path(self, kind: str, key: dict) -> Path:
         return cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
@@ -239,7 +279,8 @@ class ExperimentRunner:
             prepared = make_preprocessor(columns, **self.scaling(group, split, task_name, X)).fit_transform(X.iloc[view.train])
             with timed("forward selection", group=group, task=task_name, steps=n - len(stored["steps"])):
                 steps = forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv, random_state=view.seed,
-                                          n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS))
+                                          n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS),
+                                          groups=self._selection_groups(group, view))
             stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
             if self.use_cache:
                 atomic_json(path, stored)
@@ -309,19 +350,25 @@ class ExperimentRunner:
         return pd.DataFrame(rows)
 
     # -- fitting ---------------------------------------------------------------------
-    def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str, seed: int, scaling: dict | None = None
-                 ) -> Pipeline:
+    def pipeline(self, spec: ModelSpec, columns: list[str], balance_on: str | None, seed: int,
+                 scaling: dict | None = None) -> Pipeline:
         """The model's full pipeline: preprocessing (with the settings of :meth:`scaling`;
-        default: the runner's alone), balancing, the model."""
+        default: the runner's alone), balancing on feature ``balance_on`` (none for a
+        model that weighs its classes instead), the model."""
         scaling = scaling or dict(unseen=self.unseen, min_std=self.min_std)
         if spec.inputs == "sequence":
             scaling = [("scale", SequenceScaler(len(SEQUENCE_OFFSETS), **scaling))]
         else:
             scaling = preprocessing_steps(columns, **scaling)
-        return Pipeline(scaling + [
-            ("balance", make_balancer(balance_on, random_state=seed)),
-            ("model", spec.make(seed)),
-        ]).set_output(transform="pandas")
+        balance = [("balance", make_balancer(balance_on, random_state=seed))] if spec.balance else []
+        return Pipeline(scaling + balance + [("model", spec.make(seed))]).set_output(transform="pandas")
+
+    def param_grid(self, spec: ModelSpec) -> dict:
+        """The grid searched for a model: the runner's ``grids`` entry, else the model's
+        (quick or full), with the pipeline's ``model__`` prefix."""
+        if spec.name in self.grids:
+            return {f"model__{k}": v for k, v in self.grids[spec.name].items()}
+        return spec.param_grid(self.quick)
 
     def fitted(self, cell: Cell, task_name: str) -> Fitted:
         """The model of a cell fitted for one task (its fold models, chosen setting and CV
@@ -344,7 +391,7 @@ class ExperimentRunner:
         X_train, y_train = X.iloc[view.train], y.iloc[view.train].astype(str)
         if spec.kind == "rule":
             return Fitted([spec.make(view.seed).fit(X_train, y_train)], {}, np.nan)
-        balance_on = self.balance_feature(cell, task_name)
+        balance_on = self.balance_feature(cell, task_name) if spec.balance else None
         scaling = self.scaling(cell.group, cell.split, task_name, X)
         if spec.kind == "heuristic":
             ranking = self.ranking(cell.group, cell.split, task_name, cell.features)
@@ -359,8 +406,8 @@ class ExperimentRunner:
             search = self._searched[key][0]
             return Fitted(search.best_estimators_, search.best_params_, float(search.best_score_))
         pipe = self.pipeline(spec, columns, balance_on, view.seed, scaling)
-        folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
-        search = FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
+        folds = self.inner_folds(cell.group, cell.split, task_name)
+        search = FoldGridSearchCV(pipe, self.param_grid(spec), cv=folds, n_jobs=self.n_jobs).fit(X_train, y_train)
         return Fitted(search.best_estimators_, search.best_params_, float(search.best_score_))
 
     def search_stacked(self, cells: list[Cell], progress: bool = True) -> None:
@@ -374,10 +421,10 @@ class ExperimentRunner:
             for task_name in (t for t in cell.tasks if t in spec.tasks):
                 columns = self.cell_columns(cell, task_name, spec.inputs)
                 view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
-                pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name), view.seed,
-                                     self.scaling(cell.group, cell.split, task_name, X))
-                folds = StratifiedKFold(self.cv, shuffle=True, random_state=view.seed)
-                searches.append(FoldGridSearchCV(pipe, spec.param_grid(self.quick), cv=folds))
+                pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name) if spec.balance else None,
+                                     view.seed, self.scaling(cell.group, cell.split, task_name, X))
+                folds = self.inner_folds(cell.group, cell.split, task_name)
+                searches.append(FoldGridSearchCV(pipe, self.param_grid(spec), cv=folds))
                 data.append((X.iloc[view.train], y.iloc[view.train].astype(str)))
                 keys.append((cell, task_name))
         start = time.perf_counter()
@@ -412,7 +459,51 @@ class ExperimentRunner:
         if {"step1", "step2"} <= set(fitted) and spec.kind == "learned":
             chained = [TwoStepDecision(a, b) for a, b in zip(fitted["step1"], fitted["step2"])]
             records += self._score(cell, TWO_STEP, chained, dict(best_params="", cv_f1=np.nan, fit_seconds=0.0))
+        if self.keep_predictions:
+            self._cached("predictions", asdict(cell), lambda: self._predict(cell, fitted))
         return records
+
+    def predictions(self, cell: Cell) -> dict:
+        """A cell's class scores (runner with ``keep_predictions``): per task (and the
+        chained two-step decision), its ``classes`` and, per evaluation set and for the
+        training rows out of fold (``"oof"``, models tuned by CV only), the rows
+        (``utterance_row``) and the scores of :func:`topicutils.evaluate.ensemble_scores`.
+        A training row's out-of-fold scores come from the fold model it validated."""
+        if not self.keep_predictions:
+            raise ValueError("this runner keeps no predictions: make it with keep_predictions=True")
+        return self._cached("predictions", asdict(cell), lambda: self._predict(
+            cell, {t: self.fitted(cell, t).members for t in cell.tasks if t in model(cell.model).tasks}))
+
+    def _scored(self, members, X: pd.DataFrame, rows: np.ndarray, positions: np.ndarray, classes) -> dict:
+        """The members' scores together on rows ``positions`` of ``X`` (as the runner
+        z-scores unseen participants), with those rows' ``utterance_row``."""
+        with ExitStack() as stack:
+            for member in members:
+                stack.enter_context(unseen_as(member, self.unseen))
+            scores = ensemble_scores(members, X.iloc[positions], classes)
+        return dict(rows=rows[positions].tolist(), scores=scores.round(6).tolist())
+
+    def _predict(self, cell: Cell, fitted: dict) -> dict:
+        spec = model(cell.model)
+        rows = self.rows(cell.group)["utterance_row"].to_numpy()
+        out = {}
+        for task_name, members in fitted.items():
+            classes = task(task_name).classes
+            view, X, _ = self.task_data(cell.group, cell.split, task_name, self.cell_columns(cell, task_name, spec.inputs))
+            entry = dict(classes=list(classes),
+                         sets={n: self._scored(members, X, rows, p, classes) for n, p in view.evaluate.items()})
+            if spec.kind == "learned":
+                folds = self.inner_folds(cell.group, cell.split, task_name)
+                parts = [self._scored([m], X, rows, view.train[val], classes) for m, (_, val) in zip(members, folds)]
+                entry["oof"] = dict(rows=sum((p["rows"] for p in parts), []), scores=sum((p["scores"] for p in parts), []))
+            out[task_name] = entry
+        if {"step1", "step2"} <= set(out) and spec.kind == "learned":  # on the rows the chained decision is scored on
+            columns = list(dict.fromkeys(c for t in ("step1", "step2") for c in self.cell_columns(cell, t, spec.inputs)))
+            view, X, _ = self.task_data(cell.group, cell.split, "three_class", columns)
+            out[TWO_STEP] = dict(classes=list(task("three_class").classes), sets={
+                name: _chain(*(self._scored(fitted[t], X, rows, p, task(t).classes) for t in ("step1", "step2")))
+                for name, p in view.evaluate.items()})
+        return out
 
     def _score(self, cell: Cell, task_name: str, members, extra: dict) -> list[dict]:
         scored_task = "three_class" if task_name == TWO_STEP else task_name
@@ -480,7 +571,8 @@ class ExperimentRunner:
             return
         for task_name in (t for t in cell.tasks if t in spec.tasks):
             self.cell_columns(cell, task_name)
-            self.balance_feature(cell, task_name)
+            if spec.balance:
+                self.balance_feature(cell, task_name)
             if spec.kind == "heuristic":
                 self.ranking(cell.group, cell.split, task_name, cell.features)
 
@@ -494,6 +586,14 @@ class ExperimentRunner:
     def __getstate__(self) -> dict:
         # what a worker needs: not the fitted searches of this process, nor the cluster's client
         return {**self.__dict__, "_searched": {}, "_fitted": {}, "client": None}
+
+
+def _chain(step1: dict, step2: dict) -> dict:
+    """The chained decision's three-class scores: P(not) from step 1, and step 1's
+    P(change) shared out by step 2's probabilities."""
+    first, second = np.asarray(step1["scores"]), np.asarray(step2["scores"])
+    scores = np.column_stack([first[:, 0], first[:, 1:2] * second])
+    return dict(rows=step1["rows"], scores=scores.round(6).tolist())
 
 
 def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame]:

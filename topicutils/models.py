@@ -1,8 +1,15 @@
-"""The paper's classifiers and their hyper-parameter grids (Hadjiantonis et al., 2024, Sec. IV-B).
+"""The paper's classifiers and their hyper-parameter grids (Hadjiantonis et al., 2024, Sec. IV-B),
+and the stronger models tried beyond the paper.
 
 Each entry of :data:`MODELS` makes a fresh scikit-learn estimator for a seed and gives the
 grid searched for it (the paper names the tuned parameters, not their values: the values
 here are ours). ``quick`` grids are the smallest real ones, for CI.
+
+Beyond the paper (``paper=False``, used by the session-wise chapter): gradient-boosted
+trees (``HGB``, balanced as the paper's models), and an L2-regularised logistic regression
+(``LR``) and the random forest (``RF-cw``) that weigh the classes by their inverse
+frequency instead of resampling the training rows (``balance=False``), so that ``RF``
+against ``RF-cw`` shows what the paper's selective balancing does.
 """
 
 from __future__ import annotations
@@ -10,7 +17,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from sklearn.ensemble import RandomForestClassifier
+from sklearn.ensemble import HistGradientBoostingClassifier, RandomForestClassifier
+from sklearn.linear_model import LogisticRegression
 from sklearn.svm import SVC
 from sklearn.tree import DecisionTreeClassifier
 
@@ -36,6 +44,8 @@ class ModelSpec:
     tasks: tuple[str, ...] = ("three_class", "step1", "step2")
     inputs: str = "aggregated"  # or "sequence": the 4 Hz features, as a wide signal@step table
     stacked: bool = False  # a torch network: the fits of every split of a table cell are trained together
+    balance: bool = True  # the paper's selective balancing of the training rows (False: the model weighs classes)
+    paper: bool = True  # one of the paper's models (False: tried beyond the paper)
 
     def param_grid(self, quick: bool) -> dict:
         """The grid to search, with the pipeline's ``model__`` prefix."""
@@ -71,13 +81,30 @@ MODELS = {
         grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
         inputs="sequence", stacked=True),
+    "RF-cw": ModelSpec(
+        "RF-cw", lambda seed: RandomForestClassifier(criterion="gini", class_weight="balanced_subsample",
+                                                     random_state=seed, n_jobs=1),
+        grid={"n_estimators": [50, 100, 200], "max_depth": [5, 10, 20, None]},
+        quick_grid={"n_estimators": [50], "max_depth": [10, None]}, balance=False, paper=False),
+    "HGB": ModelSpec(
+        # balanced as the paper's models are: scikit-learn 1.9's HGB bins weighted rows by weighted
+        # percentiles, which makes any class or sample weight cost seconds per fit here
+        "HGB", lambda seed: HistGradientBoostingClassifier(early_stopping=False, random_state=seed),
+        grid={"learning_rate": [0.05, 0.1], "max_leaf_nodes": [7, 15], "max_iter": [100]},
+        quick_grid={"max_iter": [50], "max_leaf_nodes": [7]}, paper=False),
+    "LR": ModelSpec(
+        "LR", lambda seed: LogisticRegression(class_weight="balanced", max_iter=5000, random_state=seed),
+        grid={"C": [0.003, 0.01, 0.03, 0.1, 0.3, 1]},
+        quick_grid={"C": [0.01, 0.1]}, balance=False, paper=False),
     "heuristic": ModelSpec("heuristic", lambda seed: ThresholdHeuristic(), kind="heuristic"),
     "SPB": ModelSpec("SPB", lambda seed: SpeechPauseHeuristic(), kind="rule", tasks=("step1",)),
 }
 
 #: The paper's fitted models of Tables 1 and 2 (the baselines are separate), by their inputs.
-CLASSIC_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "aggregated")
-SEQUENCE_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "sequence")
+CLASSIC_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "aggregated" and s.paper)
+SEQUENCE_MODELS = tuple(n for n, s in MODELS.items() if s.kind == "learned" and s.inputs == "sequence" and s.paper)
+#: The models tried beyond the paper.
+STRONGER_MODELS = tuple(n for n, s in MODELS.items() if not s.paper)
 
 
 def model(name: str) -> ModelSpec:

@@ -411,3 +411,79 @@ def plot_replay_summary(per_session: pd.DataFrame) -> plt.Figure:
     sns.despine(fig)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return fig
+
+
+def plot_session_intervals(summary: pd.DataFrame, chance: pd.DataFrame | None = None,
+                           tasks=("three_class", "step1", "two_step")) -> plt.Figure:
+    """Per task, each model's mean macro F1 over held-out sessions with its bootstrap 95 %
+    interval (a :func:`topicutils.sessionwise.summarise` table), best first; dashed lines
+    mark the chance baselines (``chance``: task, baseline, mean)."""
+    tasks = [t for t in tasks if t in set(summary["task"])]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 0.3 * summary["model"].nunique() + 1.6),
+                             sharex=True, squeeze=False)
+    for ax, task_name in zip(axes[0], tasks):
+        part = summary[summary["task"] == task_name].sort_values("mean", ascending=False)
+        y = np.arange(len(part))
+        ax.errorbar(part["mean"], y, xerr=[part["mean"] - part["ci_low"], part["ci_high"] - part["mean"]],
+                    fmt="o", color="#333333", ecolor="#999999", capsize=3)
+        ax.set_yticks(y, part["model"])
+        ax.invert_yaxis()
+        if chance is not None:
+            for (_, row), style in zip(chance[chance["task"] == task_name].iterrows(), (":", "--")):
+                ax.axvline(row["mean"], color="#C44E52", linestyle=style, lw=1, label=row["baseline"])
+            ax.legend(frameon=False, fontsize=8, loc="lower right")
+        ax.set(title=task_name, xlabel="macro F1 on unseen sessions")
+        sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_session_heatmap(scores: pd.DataFrame, sessions: pd.DataFrame, task_name: str = "step1",
+                         metric: str = "f1_macro") -> plt.Figure:
+    """A held-out session per row (sorted by group size, then by the mean over models),
+    a model per column: ``metric`` on that session, with the session's group size and
+    share of *not appropriate* in the row label (``sessions``: session_summary's table)."""
+    wide = scores[scores["task"] == task_name].pivot(index="holdout_session", columns="model", values=metric)
+    info = sessions.reindex(wide.index)
+    order = wide.assign(_size=info["group_size"], _mean=wide.mean(axis=1)).sort_values(["_size", "_mean"]).index
+    wide = wide.loc[order, wide.mean().sort_values(ascending=False).index]
+    labels = [f"{s} ({info.loc[s, 'group_size']}p, {info.loc[s, 'share not appropriate']:.0%} no)" for s in wide.index]
+    fig, ax = plt.subplots(figsize=(1.0 * wide.shape[1] + 3.5, 0.3 * len(wide) + 1.5))
+    sns.heatmap(wide.set_axis(labels), annot=True, fmt=".2f", cmap="mako", vmin=0.3, vmax=0.9,
+                cbar_kws={"label": f"{metric} ({task_name})"}, ax=ax, annot_kws={"fontsize": 7})
+    ax.set(xlabel="", ylabel="")
+    fig.tight_layout()
+    return fig
+
+
+def plot_precision_recall(curves: pd.DataFrame, points: pd.DataFrame | None = None,
+                          sweep: pd.DataFrame | None = None) -> plt.Figure:
+    """Step 1's precision-recall curve of detecting a change, pooled over held-out
+    sessions, one line per model (``curves``: model, recall, precision), with each model's
+    operating points (``points``: model, point, recall, precision) marked, and the points
+    chosen at other costs of an untimely change (``sweep``: cost, model, recall, precision)
+    labelled with their cost."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    palette = dict(zip(curves["model"].unique(), sns.color_palette("tab10")))
+    for name, part in curves.groupby("model", sort=False):
+        if len(part) == 1:  # a yes-or-no rule: one point
+            ax.scatter(part["recall"], part["precision"], color=palette[name], marker="D", s=40, label=name, zorder=3)
+        else:
+            ax.plot(part["recall"], part["precision"], color=palette[name], lw=1.4, label=name)
+    if points is not None:
+        for (name, point), part in points.groupby(["model", "point"], sort=False):
+            if name in palette:
+                ax.scatter(part["recall"].mean(), part["precision"].mean(), color=palette[name],
+                           marker="*" if point == "chosen" else "o", s=90 if point == "chosen" else 30,
+                           edgecolor="black", zorder=3)
+    if sweep is not None:
+        for _, row in sweep.dropna(subset=["precision"]).iterrows():
+            ax.scatter(row["recall"], row["precision"], color=palette.get(row["model"], "black"), marker="x", s=25)
+            ax.annotate(f"{row['cost']:g}", (row["recall"], row["precision"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7)
+    ax.set(xlabel="recall of change (share of appropriate/needed caught)", ylabel="precision of change",
+           xlim=(0, 1), ylim=(0, 1), title="step 1 on unseen sessions (★ chosen threshold, ● one half, × other costs)")
+    ax.legend(frameon=False, fontsize=8, ncol=2)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig

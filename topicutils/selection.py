@@ -21,7 +21,7 @@ from imblearn.under_sampling import RandomUnderSampler
 from joblib import Parallel, delayed
 from sklearn.base import clone
 from sklearn.metrics import get_scorer
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
@@ -35,12 +35,16 @@ def selected_set_size(top_k: int, quick: bool) -> int:
 SELECTION_COLUMNS = ["step", "feature", "score"]
 
 
-def balanced_folds(y, cv: int = 5, random_state: int = 0, balance: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+def balanced_folds(y, cv: int = 5, random_state: int = 0, balance: bool = True, groups=None
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Stratified folds ``(training rows, validation rows)``, the training rows randomly
-    undersampled to equal class counts (in the order an undersampler returns them)."""
+    undersampled to equal class counts (in the order an undersampler returns them).
+    With ``groups`` (e.g. each row's session), no group is in both parts of a fold."""
     y = np.asarray(y)
     folds = []
-    for train, val in StratifiedKFold(cv, shuffle=True, random_state=random_state).split(np.zeros(len(y)), y):
+    splitter = (StratifiedKFold(cv, shuffle=True, random_state=random_state) if groups is None
+                else StratifiedGroupKFold(cv, shuffle=True, random_state=random_state))
+    for train, val in splitter.split(np.zeros(len(y)), y, groups):
         if balance:
             sampler = RandomUnderSampler(random_state=random_state)
             sampler.fit_resample(train.reshape(-1, 1), y[train])
@@ -68,6 +72,7 @@ def forward_selection(
     n_jobs: int | None = None,
     progress: bool = False,
     start: pd.DataFrame | None = None,  # the first steps of this same search, to continue from
+    groups=None,  # each row's group (session): the folds then keep every group on one side
 ) -> pd.DataFrame:
     """Return the features in the order a forward greedy search adds them, with the
     cross-validated score after each step (columns ``step``, ``feature``, ``score``).
@@ -76,7 +81,7 @@ def forward_selection(
     its own first steps (``start``) gives what a search run from nothing would."""
     estimator = SVC(kernel="rbf") if estimator is None else estimator
     y = np.asarray(y)
-    folds = balanced_folds(y, cv, random_state, balance)
+    folds = balanced_folds(y, cv, random_state, balance, groups)
     values = X.to_numpy(dtype=float)
     position = {c: i for i, c in enumerate(X.columns)}
     chosen: list[str] = [] if start is None else list(start["feature"])

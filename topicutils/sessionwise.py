@@ -10,11 +10,63 @@ model does better than the robot's rule.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pandas as pd
 from scipy.stats import wilcoxon
+from sklearn.metrics import average_precision_score, balanced_accuracy_score, f1_score, roc_auc_score
 
-from topicutils.tasks import NOT_APPROPRIATE
+from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE, TASKS
+
+#: Columns that identify one model's scores of one session in :func:`session_scores`.
+SESSION_KEYS = ["task", "model", "holdout_session"]
+
+
+def row_metrics(y_true, y_pred, classes, change_score=None) -> dict:
+    """Macro and per-class F1 and balanced accuracy of one set of decisions; given
+    ``change_score`` (step 1's score of *appropriate/needed*), also ROC-AUC and PR-AUC
+    (average precision) of detecting a change, NaN where the rows hold one class only."""
+    y_true, y_pred = np.asarray(y_true, dtype=object), np.asarray(y_pred, dtype=object)
+    per_class = f1_score(y_true, y_pred, labels=list(classes), average=None, zero_division=0)
+    present = [c for c in classes if (y_true == c).any()]
+    with warnings.catch_warnings():  # a session may lack a class the model predicts: its recall is not counted
+        warnings.filterwarnings("ignore", message="y_pred contains classes not in y_true")
+        warnings.filterwarnings("ignore", message="A single label was found")
+        balanced = float(balanced_accuracy_score(y_true, y_pred)) if present else np.nan
+    out = {"f1_macro": float(per_class.mean()), **{f"f1[{c}]": float(f) for c, f in zip(classes, per_class)},
+           "balanced_accuracy": balanced,
+           "n": int(len(y_true)), "classes_present": len(present)}
+    if change_score is not None:
+        change = y_true == APPROPRIATE_OR_NEEDED
+        both = 0 < change.sum() < len(change)
+        out["roc_auc"] = float(roc_auc_score(change, change_score)) if both else np.nan
+        out["pr_auc"] = float(average_precision_score(change, change_score)) if both else np.nan
+    return out
+
+
+def _scored(table: pd.DataFrame, keys) -> pd.DataFrame:
+    from topicutils.experiments import TWO_STEP
+
+    rows = []
+    for key, part in table.groupby(keys, sort=False):
+        task_name = dict(zip(keys, key))["task"]
+        classes = TASKS["three_class" if task_name == TWO_STEP else task_name].classes
+        change = part[f"p[{APPROPRIATE_OR_NEEDED}]"].to_numpy() if task_name == "step1" else None
+        rows.append(dict(zip(keys, key)) | row_metrics(part["y"], part["pred"], classes, change))
+    return pd.DataFrame(rows)
+
+
+def session_scores(table: pd.DataFrame) -> pd.DataFrame:
+    """Per task, model and held-out session, the metrics of :func:`row_metrics` on the
+    session's rows (a :func:`topicutils.generalization.prediction_table`)."""
+    return _scored(table, SESSION_KEYS)
+
+
+def pooled_scores(table: pd.DataFrame) -> pd.DataFrame:
+    """Per task and model, the metrics of :func:`row_metrics` on the rows of every
+    held-out session at once (a session weighs as much as it has utterances)."""
+    return _scored(table, ["task", "model"])
 
 
 def per_session(results: pd.DataFrame, metric: str = "f1_macro") -> pd.DataFrame:

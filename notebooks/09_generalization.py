@@ -1,0 +1,196 @@
+# %% [markdown]
+# # Does it work for a new group?
+#
+# A robot deployed in a lab meets groups it has never heard. The paper's protocol does
+# not ask that question directly: its test rows come from the sessions it trains on, and
+# its holdout is one session undersampled to its smallest class (Hadjiantonis et al.,
+# 2024, Sec. V-B), so a mean over five seeds stands for five groups at an artificial
+# one-third share of each class. Here **every session is held out once**
+# (leave-one-session-out), with everything fitted on the other sessions only:
+#
+# - the tuning CV is grouped by session too, so no session is in both an inner training
+#   and an inner validation fold, and the feature selection that picks the balancing
+#   feature uses the same grouped folds;
+# - the held-out session is scored on **all** its utterances, its natural mix of
+#   classes (about three quarters *not appropriate*);
+# - a model's decision is its five fold models together (their mean probability), as a
+#   robot would deploy them;
+# - the unit is the session: means over sessions weigh every group alike, the 95 %
+#   intervals come from a bootstrap over sessions, and each model meets the robot's
+#   speech-and-pause rule session by session.
+#
+# Beside the paper's models this chapter tries what a machine-learning engineer would try
+# first: gradient-boosted trees (HGB), a regularised logistic regression (LR), and the
+# random forest with class weights instead of the paper's resampling (RF-cw).
+
+# %%
+from topicutils import results
+from topicutils.describe import session_summary
+from topicutils.generalization import RHO, STUDY_TASKS, by_group_size, held_out, protocol_comparison, run_study, session_runner
+from topicutils.operating import cost_sweep, operating_points, pooled_points, precision_recall_table
+from topicutils.plots import plot_precision_recall, plot_session_heatmap, plot_session_intervals
+from topicutils.sessionwise import paired_comparison, pooled_scores, summarise
+from topicutils.tables import value
+
+# %% tags=["parameters"]
+QUICK: bool = False  # quick grids, two held-out sessions (one per group size) and fewer models, for CI
+SEED: int = 0  # first seed of the paper's protocol, for the side-by-side comparison
+N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
+VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
+MODELS: str = "DT RF SVM MLP GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw HGB LR)
+COST_UNTIMELY: float = 2.0  # cost of an untimely change, in missed changes (the operating point)
+GRU_HIDDEN: str = "16 32"  # the GRU's hidden sizes searched here (a lighter grid: 26 splits, 3 tasks)
+GRU_BATCH: int = 32  # and its one batch size
+
+# %%
+results.reset("09_generalization")
+models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
+grids = {"GRU": {"hidden_size": [int(h) for h in GRU_HIDDEN.split()], "batch_size": [GRU_BATCH]}}
+runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids=grids)
+splits = held_out(runner, per_size=1 if QUICK else None)
+sessions = session_summary(runner.utterances)
+f"{len(splits)} held-out sessions, models {', '.join(models)}"
+
+# %% [markdown]
+# ## Every session held out once
+# Each model on the three-class task and on both steps (chained into a three-class
+# decision as well), and the speech-and-pause rule on step 1.
+
+# %%
+study = run_study(runner, models, splits, tasks=STUDY_TASKS)
+summary = summarise(study.scores)
+learned = summary[summary["model"].isin(models)]
+best = {t: learned[learned["task"] == t].sort_values("mean").iloc[-1] for t in ("step1", "three_class")}
+summary.pivot(index="model", columns="task", values="mean").round(3)
+
+# %% [markdown]
+# Each model's mean over sessions with its bootstrap interval; the dashed red lines are
+# the chance baselines of the held-out sessions (always *not appropriate*, and random
+# draws from each session's own class mix):
+
+# %%
+chance = summary[summary["model"].isin(["majority", "stratified"])].rename(columns={"model": "baseline"})
+plot_session_intervals(summary[~summary["model"].isin(["majority", "stratified"])], chance);
+
+# %% [markdown]
+# ## Over all rows, and what else than F1
+# The same decisions pooled over every held-out row (larger sessions weigh more), with
+# balanced accuracy and, for step 1, how well the score ranks changes above the rest
+# (ROC-AUC) and the precision it buys per recall (PR-AUC; a random score's PR-AUC is the
+# share of *appropriate/needed*, about a quarter).
+
+# %%
+pooled = pooled_scores(study.predictions)
+columns = ["f1_macro", "balanced_accuracy", "roc_auc", "pr_auc"]
+pooled[pooled["task"] == "step1"].set_index("model")[columns].sort_values("f1_macro", ascending=False).round(3)
+
+# %% [markdown]
+# ## Against the robot's rule, session by session
+# In how many held-out sessions does each model beat the speech-and-pause rule on step 1,
+# and is the difference more than chance (Wilcoxon signed-rank over sessions)?
+
+# %%
+paired = paired_comparison(study.scores[study.scores["task"] == "step1"], "SPB")
+paired.sort_values("mean_difference", ascending=False).round(3)
+
+# %% [markdown]
+# ## Which groups are hard?
+# Step 1's macro F1 per held-out session and model; each row names the session's group
+# size and its share of *not appropriate*:
+
+# %%
+plot_session_heatmap(study.scores[~study.scores["model"].isin(["majority", "stratified"])], sessions, "step1");
+
+# %% [markdown]
+# By group size, and how the F1 follows the session's class mix (a session with few
+# changes leaves few rows to find them in):
+
+# %%
+sizes = by_group_size(study.scores, sessions)
+sizes[sizes["task"].isin(["step1", "three_class"])].round(3)
+
+# %% [markdown]
+# ## The paper's protocol beside this one
+# The same models under the paper's split (its test and balanced holdout, five seeds)
+# and here, with the CV score each protocol tuned on: how much does the paper's protocol
+# flatter a model that has to work on a new group?
+
+# %%
+protocols = protocol_comparison(study, models=[m for m in ("DT", "RF", "SVM") if m in models] or ["RF"],
+                                quick=QUICK, seed=SEED, n_jobs=N_JOBS)
+protocols.round(3)
+
+# %% [markdown]
+# ## An operating point for step 1
+# Deciding *change* at a probability of one half weighs both errors alike. Here an
+# untimely change (where the annotation says *not appropriate*) costs
+# {glue:text}`cost_untimely:.1f` missed changes, and each held-out session's threshold is
+# the one of least cost on its training sessions' out-of-fold scores (each training row
+# scored by the fold model that did not see it). The curves are step 1's precision and
+# recall of change over all held-out rows; ★ marks each model's chosen point, ● the one
+# at one half, and × the best model's points at other costs, labelled with the cost.
+# The cost counts every utterance: a missed *appropriate* utterance in the middle of a
+# run that the robot catches a moment later costs as much as a topic end never caught.
+
+# %%
+points = operating_points(study.predictions, study.oof, cost_untimely=COST_UNTIMELY)
+operating = pooled_points(points)
+sweep = cost_sweep(study.predictions, study.oof)
+plot_precision_recall(precision_recall_table(study.predictions), operating,
+                      sweep[sweep["model"] == best["step1"]["model"]]);
+
+# %% [markdown]
+# Pooled over the held-out rows, at the chosen threshold and at one half:
+
+# %%
+operating.set_index(["model", "point"]).round(3)
+
+# %%
+chosen = operating[operating["point"] == "chosen"].set_index("model")
+wins = paired.set_index("model")
+results.record("09_generalization", summary=summary, pooled=pooled, paired=paired, sizes=sizes,
+               protocols=protocols, operating=operating, sweep=sweep, sessions=len(splits))
+results.glue("09_generalization", sessions=len(splits), cost_untimely=COST_UNTIMELY,
+             best_step1=best["step1"]["model"], best_step1_f1=best["step1"]["mean"],
+             best_step1_low=best["step1"]["ci_low"], best_step1_high=best["step1"]["ci_high"],
+             best_three=best["three_class"]["model"], best_three_f1=best["three_class"]["mean"],
+             spb_step1=value(summary, model="SPB", task="step1"),
+             rf_step1=value(summary, model="RF", task="step1"), rfcw_step1=value(summary, model="RF-cw", task="step1"),
+             rf_three=value(summary, model="RF", task="three_class"),
+             rfcw_three=value(summary, model="RF-cw", task="three_class"),
+             rf_two_step=value(summary, model="RF", task="two_step"),
+             majority_step1=value(summary, model="majority", task="step1"),
+             best_wins=int(wins.loc[best["step1"]["model"], "wins"]),
+             best_losses=int(wins.loc[best["step1"]["model"], "losses"]),
+             best_p=wins.loc[best["step1"]["model"], "wilcoxon_p"],
+             best_precision=chosen.loc[best["step1"]["model"], "precision"],
+             best_recall=chosen.loc[best["step1"]["model"], "recall"],
+             best_untimely=chosen.loc[best["step1"]["model"], "untimely"],
+             best_rho=sizes.set_index(["task", "model"]).loc[("step1", best["step1"]["model"]), RHO],
+             paper_holdout_rf=value(protocols, model="RF", task="step1", protocol="paper holdout"),
+             sessionwise_rf=value(protocols, model="RF", task="step1", protocol="unseen sessions"));
+
+# %% [markdown]
+# ## Recap
+# - Over {glue:text}`sessions` held-out sessions, the best step-1 model is
+#   {glue:text}`best_step1` at a macro F1 of {glue:text}`best_step1_f1:.2f` (95 % interval
+#   over sessions {glue:text}`best_step1_low:.2f`–{glue:text}`best_step1_high:.2f`); the
+#   speech-and-pause rule scores {glue:text}`spb_step1:.2f` and always saying
+#   *not appropriate* {glue:text}`majority_step1:.2f`. The paper's random forest scores
+#   {glue:text}`rf_step1:.2f`, with class weights instead of resampling
+#   {glue:text}`rfcw_step1:.2f`.
+# - Session by session, {glue:text}`best_step1` beats the rule in {glue:text}`best_wins`
+#   sessions and loses in {glue:text}`best_losses` (Wilcoxon p = {glue:text}`best_p:.3f`).
+# - On three classes the best is {glue:text}`best_three` at {glue:text}`best_three_f1:.2f`;
+#   the random forest scores {glue:text}`rf_three:.2f` (RF-cw {glue:text}`rfcw_three:.2f`),
+#   and its two steps chained {glue:text}`rf_two_step:.2f`.
+# - At the operating point chosen on the training sessions (an untimely change costing
+#   {glue:text}`cost_untimely:.1f` missed ones), {glue:text}`best_step1` is right in
+#   {glue:text}`best_precision:.0%` of the changes it decides, catches
+#   {glue:text}`best_recall:.0%` of the *appropriate/needed* utterances, and changes at
+#   {glue:text}`best_untimely:.0%` of the *not appropriate* ones.
+# - Across sessions, {glue:text}`best_step1`'s step-1 F1 and the session's share of *not
+#   appropriate* have a Spearman correlation of {glue:text}`best_rho:.2f`.
+# - The paper's protocol scores the random forest's step 1 at
+#   {glue:text}`paper_holdout_rf:.2f` on its balanced holdout, against
+#   {glue:text}`sessionwise_rf:.2f` here on unseen sessions' natural mix.

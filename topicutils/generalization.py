@@ -1,0 +1,201 @@
+"""Does it work for a new group? The session-wise study: every session held out in turn.
+
+The paper's test rows come from the sessions it trains on, and its holdout is one session
+balanced to its smallest class (Hadjiantonis et al., 2024, Sec. V-B). A robot meets a new
+group with its natural mix of classes (about three quarters *not appropriate*). Here each
+session is held out once (leave-one-session-out), the models are tuned by a CV whose
+folds are grouped by session too (:class:`topicutils.experiments.ExperimentRunner` with
+``inner="session"``), and every statistic (scaler, selection, balancing, threshold) comes
+from the training sessions; the held-out session is scored on all its rows.
+
+A model's decision on a held-out session is its five fold models together (their mean
+probabilities: :func:`topicutils.evaluate.ensemble_scores`), as a robot would deploy
+them. :func:`prediction_table` gathers those scores row by row, :mod:`topicutils.sessionwise`
+scores them per session and pooled, and :mod:`topicutils.operating` picks step 1's threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.stats import spearmanr
+from sklearn.model_selection import LeaveOneGroupOut
+
+from topicutils.dataset import load_utterances
+from topicutils.experiments import TWO_STEP, VARIANTS, Cell, ExperimentRunner, grid, paper_runner
+from topicutils.sessionwise import chance_scores, session_scores
+from topicutils.splits import SessionSplit
+from topicutils.tasks import task
+
+#: Score columns of :func:`prediction_table`: one per class of the three-class task and step 1.
+PREFIX = "p["
+
+
+def session_runner(variant: str = "public", *, quick: bool = False, n_jobs: int | None = None, data_dir=None,
+                   **settings) -> ExperimentRunner:
+    """The runner of the session-wise study on a data variant (``public``: all 26
+    sessions; ``paper``: the paper's 25): leave-one-session-out, inner CV grouped by
+    session, predictions kept, and a selection of one feature per split and task (the
+    balancing reads only the first; no feature heuristic is run here)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
+    settings.setdefault("n_select", 1)
+    return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), SessionSplit(LeaveOneGroupOut()),
+                            quick=quick, inner="session", keep_predictions=True, n_jobs=n_jobs, data_dir=data_dir,
+                            **settings)
+
+
+def held_out(runner: ExperimentRunner, group: str = "all", per_size: int | None = None) -> list[int]:
+    """Indices of the splits to run: every session, or the first ``per_size`` sessions
+    (in name order) of each group size, for a quick run that still has both sizes."""
+    splits = runner.splits(group)
+    if per_size is None:
+        return list(range(len(splits)))
+    rows = runner.rows(group)
+    size = rows.groupby("session")["group_size"].first()
+    chosen = {s for n in sorted(size.unique()) for s in sorted(size.index[size == n])[:per_size]}
+    return [i for i, s in enumerate(splits) if s.info["holdout_session"] in chosen]
+
+
+def decisions(scores: np.ndarray, classes, task_name: str) -> np.ndarray:
+    """The class each row's scores decide: the highest score, or for the chained two-step
+    decision step 1 first (*not appropriate* if its probability is at least one half),
+    then step 2's higher class."""
+    scores = np.asarray(scores, dtype=float)
+    classes = np.asarray(classes, dtype=object)
+    if task_name == TWO_STEP:
+        second = 1 + np.argmax(scores[:, 1:], axis=1)
+        return classes[np.where(scores[:, 0] >= 0.5, 0, second)]
+    return classes[np.argmax(scores, axis=1)]
+
+
+def prediction_table(runner: ExperimentRunner, cells: list[Cell], set_name: str = "holdout",
+                     oof: bool = False) -> pd.DataFrame:
+    """One row per cell, task and evaluated utterance (or, with ``oof``, per training
+    utterance scored out of fold): the held-out session, the row's session and true
+    class, the scores (``p[<class>]``) and the decision."""
+    labels = runner.utterances["label"].astype(str)
+    sessions = runner.utterances["session"].astype(str)
+    parts = []
+    for cell in cells:
+        split = runner.splits(cell.group)[cell.split]
+        for task_name, entry in runner.predictions(cell).items():
+            part = entry.get("oof") if oof else entry["sets"].get(set_name)
+            if part is None:
+                continue
+            classes = entry["classes"]
+            rows = np.asarray(part["rows"], dtype=int)
+            scores = np.asarray(part["scores"], dtype=float).reshape(len(rows), len(classes))
+            mapping = task("three_class" if task_name == TWO_STEP else task_name).mapping
+            frame = pd.DataFrame({"task": task_name, "model": cell.model, "features": cell.features, "split": cell.split,
+                                  "holdout_session": split.info.get("holdout_session"), "utterance_row": rows,
+                                  "session": sessions.iloc[rows].to_numpy(),
+                                  "y": labels.iloc[rows].map(mapping).to_numpy(),
+                                  "pred": decisions(scores, classes, task_name)})
+            for k, c in enumerate(classes):
+                frame[f"{PREFIX}{c}]"] = scores[:, k]
+            parts.append(frame)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def scores_of(table: pd.DataFrame, classes) -> np.ndarray:
+    """The score columns of a :func:`prediction_table` for ``classes``, as an array."""
+    return table[[f"{PREFIX}{c}]" for c in classes]].to_numpy(dtype=float)
+
+
+#: The tasks of the study: the three-class task and both steps (whose chain is added).
+STUDY_TASKS = ("three_class", "step1", "step2")
+#: The chance baselines, as :func:`topicutils.sessionwise.chance_scores` names them.
+CHANCE = ("majority", "stratified")
+
+
+@dataclass
+class Study:
+    """What a session-wise run gives: per held-out row (``predictions``), per training row
+    out of fold (``oof``), per model, task and session (``scores``: the metrics of
+    :func:`topicutils.sessionwise.row_metrics`, with the chance baselines' expected macro
+    F1 as models ``majority`` and ``stratified``), and the members' own scores as the
+    runner reports them (``members``)."""
+
+    predictions: pd.DataFrame
+    oof: pd.DataFrame
+    scores: pd.DataFrame
+    members: pd.DataFrame
+
+
+def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule: str | None = "SPB",
+              group: str = "all") -> Study:
+    """Run every model on every held-out session of ``splits`` (and the robot's ``rule``
+    on step 1), and gather a :class:`Study`."""
+    cells = grid([group], list(models), splits, tasks=tuple(tasks))
+    if rule:
+        cells += grid([group], [rule], splits, tasks=("step1",))
+    members = runner.run(cells)
+    predictions = prediction_table(runner, cells)
+    chance = chance_table(runner, splits, [t for t in tasks if t != "step2"], group)
+    scores = pd.concat([session_scores(predictions), chance], ignore_index=True)
+    return Study(predictions, prediction_table(runner, cells, oof=True), scores, members)
+
+
+def chance_table(runner: ExperimentRunner, splits, tasks, group: str = "all") -> pd.DataFrame:
+    """The chance baselines' expected macro F1 on each held-out session, per task, in the
+    shape of :func:`topicutils.sessionwise.session_scores` (models ``majority``, ``stratified``)."""
+    rows = runner.rows(group)
+    parts = []
+    for task_name in tasks:
+        spec = task(task_name)
+        for i in splits:
+            positions = runner.splits(group)[i].for_task(rows["label"], spec).evaluate["holdout"]
+            labels = rows["label"].astype(str).iloc[positions].map(spec.mapping)
+            chance = chance_scores(rows["session"].iloc[positions], labels, spec.classes)
+            melted = chance.melt(id_vars="holdout_session", value_vars=list(CHANCE), var_name="model",
+                                 value_name="f1_macro")
+            # the chained decision is judged on the three classes: the same chance
+            parts += [melted.assign(task=name) for name in ((task_name, TWO_STEP) if task_name == "three_class"
+                                                             else (task_name,))]
+    return pd.concat(parts, ignore_index=True)[["task", "model", "holdout_session", "f1_macro"]]
+
+
+def by_group_size(scores: pd.DataFrame, sessions: pd.DataFrame, metric: str = "f1_macro") -> pd.DataFrame:
+    """Mean ``metric`` per task, model and group size over held-out sessions, and the
+    Spearman correlation over sessions of ``metric`` with the session's share of *not
+    appropriate* (``sessions``: :func:`topicutils.describe.session_summary`)."""
+    info = sessions.reindex(scores["holdout_session"].to_numpy())
+    table = scores.assign(group_size=info["group_size"].to_numpy(), share=info["share not appropriate"].to_numpy())
+    sizes = table.pivot_table(index=["task", "model"], columns="group_size", values=metric, aggfunc="mean")
+    sizes.columns = [f"{c}-person" for c in sizes.columns]
+    rho = table.groupby(["task", "model"])[[metric, "share"]].apply(
+        lambda part: spearmanr(part[metric], part["share"]).statistic if len(part) > 2 else np.nan)
+    return sizes.assign(**{RHO: rho}).reset_index()
+
+
+#: Column of :func:`by_group_size` with the correlation over sessions.
+RHO = "Spearman ρ with share not appropriate"
+
+
+def protocol_comparison(study: Study, models, *, quick: bool = False, seed: int = 0, n_jobs: int | None = None,
+                        variant: str = "paper", tasks=("three_class", "step1")) -> pd.DataFrame:
+    """The same models under the paper's protocol (its test and balanced holdout sets and
+    its CV score, over its seeds: :func:`topicutils.experiments.paper_runner`) and on
+    unseen sessions (the study's mean over sessions, and its grouped CV score): one row
+    per model, task and protocol, with the mean, its std and how many seeds or sessions."""
+    runner = paper_runner(variant, quick=quick, seed=seed, n_jobs=n_jobs)
+    paper = runner.run(grid(["all"], list(models), runner.split_indices(), tasks=tuple(tasks)), progress=False)
+    rows = []
+
+    def add(model, task_name, protocol, values):
+        values = pd.Series(values, dtype=float)
+        rows.append(dict(model=model, task=task_name, protocol=protocol, mean=values.mean(), std=values.std(ddof=0),
+                         n=len(values)))
+
+    for (model, task_name), part in paper[paper["task"].isin(tasks)].groupby(["model", "task"], sort=False):
+        for set_name in ("test", "holdout"):
+            add(model, task_name, f"paper {set_name}", part[part["set"] == set_name].groupby("seed")["f1_macro"].mean())
+        add(model, task_name, "paper CV", part.groupby("seed")["cv_f1"].first())
+        scores = study.scores[(study.scores["model"] == model) & (study.scores["task"] == task_name)]
+        add(model, task_name, "unseen sessions", scores["f1_macro"])
+        members = study.members[(study.members["model"] == model) & (study.members["task"] == task_name)]
+        add(model, task_name, "unseen sessions CV", members.groupby("split")["cv_f1"].first())
+    return pd.DataFrame(rows)
