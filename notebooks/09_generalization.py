@@ -20,8 +20,11 @@
 #   speech-and-pause rule session by session.
 #
 # Beside the paper's models this chapter tries what a machine-learning engineer would try
-# first: gradient-boosted trees (HGB), a regularised logistic regression (LR), and the
-# random forest with class weights instead of the paper's resampling (RF-cw).
+# first: gradient-boosted trees (HGB), a regularised logistic regression (LR), the random
+# forest with class weights instead of the paper's resampling (RF-cw), and blends of the
+# GRU on the 4 Hz sequences with a model of the aggregated features (the mean of their
+# probabilities, e.g. RF+GRU). The GRU searches a lighter grid here than in the paper's
+# chapters (hidden sizes 16 and 32 at batch size 32), since it is fitted 26 times per task.
 
 # %%
 from topicutils import results
@@ -39,12 +42,14 @@ N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
 VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
 MODELS: str = "DT RF SVM MLP GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw HGB LR)
 COST_UNTIMELY: float = 2.0  # cost of an untimely change, in missed changes (the operating point)
+BLENDS: str = "RF+GRU HGB+GRU"  # blends of models (mean probabilities; QUICK: RF+LR)
 GRU_HIDDEN: str = "16 32"  # the GRU's hidden sizes searched here (a lighter grid: 26 splits, 3 tasks)
 GRU_BATCH: int = 32  # and its one batch size
 
 # %%
 results.reset("09_generalization")
 models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
+blends = [tuple(b.split("+")) for b in ("RF+LR" if QUICK else BLENDS).split()]
 grids = {"GRU": {"hidden_size": [int(h) for h in GRU_HIDDEN.split()], "batch_size": [GRU_BATCH]}}
 runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids=grids)
 splits = held_out(runner, per_size=1 if QUICK else None)
@@ -57,9 +62,9 @@ f"{len(splits)} held-out sessions, models {', '.join(models)}"
 # decision as well), and the speech-and-pause rule on step 1.
 
 # %%
-study = run_study(runner, models, splits, tasks=STUDY_TASKS)
+study = run_study(runner, models, splits, tasks=STUDY_TASKS, blends=blends)
 summary = summarise(study.scores)
-learned = summary[summary["model"].isin(models)]
+learned = summary[~summary["model"].isin(["SPB", "majority", "stratified"])]
 best = {t: learned[learned["task"] == t].sort_values("mean").iloc[-1] for t in ("step1", "three_class")}
 summary.pivot(index="model", columns="task", values="mean").round(3)
 

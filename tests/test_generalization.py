@@ -11,7 +11,7 @@ from sklearn.model_selection import LeaveOneGroupOut
 
 from topicutils import search, selection
 from topicutils.experiments import TWO_STEP, ExperimentRunner, grid
-from topicutils.generalization import decisions, held_out, prediction_table, scores_of
+from topicutils.generalization import blend, decisions, held_out, prediction_table, scores_of
 from topicutils.operating import change_precision, cost_threshold, operating_points
 from topicutils.sessionwise import pooled_scores, row_metrics, session_scores
 from topicutils.splits import SessionSplit
@@ -89,6 +89,11 @@ def test_predictions_cover_every_held_out_row_and_chain_the_two_steps():
     oof = prediction_table(runner, cells, oof=True)
     for session, part in oof[oof["task"] == "step1"].groupby("holdout_session"):
         assert session not in set(part["session"]) and part["utterance_row"].is_unique
+    # a blend of a model with itself is that model; with a model scored elsewhere, an error
+    twin = blend(pd.concat([predictions, predictions.assign(model="RF2")]), ["RF", "RF2"])
+    pd.testing.assert_frame_equal(twin.drop(columns="model"), predictions.drop(columns="model"), check_dtype=False)
+    with pytest.raises(ValueError, match="not all scored on the same rows"):
+        blend(pd.concat([predictions, predictions.iloc[:5].assign(model="DT")]), ["RF", "DT"])
 
 
 def test_shuffled_labels_score_at_chance_on_unseen_sessions():

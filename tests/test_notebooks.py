@@ -159,7 +159,7 @@ def check_09_generalization(recorded, data_dir):
     summary = _records(recorded, "summary")
     means = summary.pivot(index="model", columns="task", values="mean")
     assert recorded["sessions"] == 2 and set(summary["sessions"]) == {2}  # one held-out session per group size
-    learned = ["RF", "RF-cw", "HGB", "LR"]
+    learned = ["RF", "RF-cw", "HGB", "LR", "RF+LR"]  # RF+LR: the mean of their probabilities
     assert set(learned + ["SPB", "majority", "stratified"]) == set(means.index)
     assert (means.loc[learned, "step1"] > means.loc[["majority", "stratified"], "step1"].max()).all()
     assert (means.loc[learned, "three_class"] > means.loc["stratified", "three_class"]).all()

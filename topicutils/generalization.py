@@ -125,18 +125,41 @@ class Study:
     members: pd.DataFrame
 
 
+def blend(table: pd.DataFrame, models, name: str | None = None) -> pd.DataFrame:
+    """The rows of a :func:`prediction_table` for a blend of ``models``: the mean of their
+    scores on each row they all scored (e.g. the GRU on the 4 Hz sequences with the random
+    forest on the aggregated features), and the decision of those mean scores."""
+    models = list(models)
+    keys = ["task", "split", "holdout_session", "utterance_row", "session", "y"]
+    parts = table[table["model"].isin(models)]
+    count = parts.groupby(keys, sort=False)["model"].nunique()
+    if len(count) == 0 or (count != len(models)).any():
+        raise ValueError(f"cannot blend {models}: they were not all scored on the same rows")
+    columns = [c for c in table.columns if c.startswith(PREFIX)]
+    mean = parts.groupby(keys, sort=False)[columns].mean().reset_index()
+    mean.insert(1, "model", name or "+".join(models))
+    mean.insert(2, "features", "all")
+    mean["pred"] = None
+    for task_name, rows in mean.groupby("task", sort=False).groups.items():
+        classes = task("three_class" if task_name == TWO_STEP else task_name).classes
+        mean.loc[rows, "pred"] = decisions(scores_of(mean.loc[rows], classes), classes, task_name)
+    return mean[table.columns]
+
+
 def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule: str | None = "SPB",
-              group: str = "all") -> Study:
+              group: str = "all", blends=()) -> Study:
     """Run every model on every held-out session of ``splits`` (and the robot's ``rule``
-    on step 1), and gather a :class:`Study`."""
+    on step 1), add each blend (a tuple of models: :func:`blend`), and gather a :class:`Study`."""
     cells = grid([group], list(models), splits, tasks=tuple(tasks))
     if rule:
         cells += grid([group], [rule], splits, tasks=("step1",))
     members = runner.run(cells)
-    predictions = prediction_table(runner, cells)
+    predictions, oof = prediction_table(runner, cells), prediction_table(runner, cells, oof=True)
+    predictions = pd.concat([predictions] + [blend(predictions, b) for b in blends], ignore_index=True)
+    oof = pd.concat([oof] + [blend(oof, b) for b in blends], ignore_index=True)
     chance = chance_table(runner, splits, [t for t in tasks if t != "step2"], group)
     scores = pd.concat([session_scores(predictions), chance], ignore_index=True)
-    return Study(predictions, prediction_table(runner, cells, oof=True), scores, members)
+    return Study(predictions, oof, scores, members)
 
 
 def chance_table(runner: ExperimentRunner, splits, tasks, group: str = "all") -> pd.DataFrame:
