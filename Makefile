@@ -24,7 +24,7 @@ export TOPICUTILS_SCHEDULER := $(DASK_SCHEDULER)
 endif
 EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) $(PARAMS)
 
-.PHONY: book notebooks html data test benchmark lab clean
+.PHONY: book notebooks html data test benchmark lab clean espeak
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -42,7 +42,7 @@ else
 	$(BIN)/python -m topicutils.fetch
 endif
 
-notebooks: data
+notebooks: data espeak
 	$(if $(filter 1 true yes,$(FRESH)),rm -rf .cache/experiments)
 	$(BIN)/python -m topicutils.execute $(EXECUTE_FLAGS)
 
@@ -53,8 +53,13 @@ html: $(STAMP)
 book: notebooks
 	$(MAKE) html
 
+# espeak-ng synthesises the speech the extraction tests record (Debian's package)
+espeak:
+	@command -v espeak-ng >/dev/null || { apt-get update -qq && apt-get install -y -qq espeak-ng; } \
+	  || { echo "install espeak-ng (Debian: apt-get install espeak-ng) for the extraction tests"; exit 1; }
+
 # two workers, each test file on one worker in order (the notebook tests of a file share a cache)
-test: data
+test: data espeak
 	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS)
 
 benchmark: data

@@ -20,3 +20,4 @@ parts:
     chapters:
       - file: book/notebooks/09_generalization
       - file: book/notebooks/10_moderator
+      - file: book/notebooks/11_extraction

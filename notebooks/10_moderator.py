@@ -30,20 +30,23 @@ from topicutils.sessionwise import paired_comparison, summarise
 QUICK: bool = False  # the quick grid and six sessions replayed, for CI
 SEED: int = 0  # seed of the models and their balancing
 N_JOBS: int = 2  # parallel jobs of the grid searches
-MODEL: str = "RF"  # the decision model (DT, RF or SVM)
+MODEL: str = "RF"  # the decision model: DT, RF, SVM, HGB, LR or RF-cw
+COST_UNTIMELY: float = 0.0  # > 0: choose step 1's threshold, an untimely change costing this many missed ones
 TASK: str = "step1"  # "step1": change or not; "three_class" also says how urgent
 SHOWN_SESSION: str = "2022-06-29_08-18-34"  # the session replayed in detail
 
 # %%
 results.reset("10_moderator")
 utterances = load_utterances(**PAPER_VARIANT)
-training = dict(model=MODEL, task=TASK, quick=QUICK, random_state=SEED, n_jobs=N_JOBS)
+training = dict(model=MODEL, task=TASK, quick=QUICK, random_state=SEED, n_jobs=N_JOBS, cost_untimely=COST_UNTIMELY or None)
 
 # %% [markdown]
 # ## One moderator, one file
 # Trained on every session but the one replayed below, with the paper's preprocessing and
-# balancing and the model's grid searched by 5-fold CV; then saved, and loaded back as a
-# robot would (the file holds only scikit-learn types and arrays, checked before loading).
+# balancing (none for a model that weighs its classes) and the model's grid searched by a
+# 5-fold CV grouped by session, as for a new group (chapter 09); then saved, and loaded
+# back as a robot would (the file holds only scikit-learn types and arrays, checked
+# before loading).
 
 # %%
 others = sorted(set(utterances["session"]) - {SHOWN_SESSION})
@@ -127,8 +130,9 @@ results.glue("10_moderator", n_sessions=len(sessions), model=MODEL,
 # - It catches {glue:text}`online_caught:.0%` of the topic ends (the rule:
 #   {glue:text}`rule_caught:.0%`), at the price of changing the topic at
 #   {glue:text}`online_untimely:.0%` of the *not appropriate* utterances (the rule:
-#   {glue:text}`rule_untimely:.0%`): an untimely change is the costlier mistake, and an
-#   operating point that trades the two is the next step (the generalisation study).
+#   {glue:text}`rule_untimely:.0%`): an untimely change is the costlier mistake; the
+#   `COST_UNTIMELY` parameter moves the moderator's threshold to trade the two (chapter 09
+#   shows the trade on unseen sessions).
 # - What going online costs: with the paper's offline z-score (each participant's whole
 #   session, which a robot cannot have) the same models score {glue:text}`offline_f1:.2f`,
 #   online {glue:text}`online_f1:.2f`.

@@ -140,7 +140,8 @@ def test_the_onnx_export_gives_the_same_probabilities(moderator, tmp_path):
     label, probabilities = session.run(None, {"X": z})
     expected = moderator.inference.predict_proba(pd.DataFrame(z.astype(float), columns=moderator.features))
     np.testing.assert_allclose(probabilities, expected, atol=1e-5)
-    assert list(label) == list(np.asarray(moderator.classes)[expected.argmax(axis=1)])
+    clear = np.abs(expected[:, 0] - expected[:, 1]) > 1e-5  # a tie within float32's precision may go either way
+    assert list(label[clear]) == list(np.asarray(moderator.classes)[expected.argmax(axis=1)][clear]) and clear.sum() > 30
 
 
 def test_offline_normalisation_uses_the_whole_session_and_online_does_not(moderator, utterances):
@@ -176,3 +177,28 @@ def test_the_onnx_backend_decides_as_scikit_learn_does_and_the_rule_as_its_class
     rule = SpeechPauseHeuristic().fit(None).predict(utterances)
     mine = [moderator._rule_decision(s, p) for s, p in zip(utterances["amount_speech"], utterances["duration_pause"])]
     assert list(rule) == mine
+
+
+def test_a_class_weighted_moderator_chooses_its_threshold_on_sessions_it_was_not_tuned_on(utterances, monkeypatch):
+    from topicutils import moderator as module
+
+    seen = {}
+    real = module.FoldGridSearchCV.fit
+
+    def spy(self, X, y):  # the tuning folds: whole sessions on one side
+        sessions = utterances.loc[utterances["session"] != HELD_OUT, "session"].to_numpy()
+        seen["folds"] = [(set(sessions[t]), set(sessions[v])) for t, v in self.cv]
+        return real(self, X, y)
+
+    monkeypatch.setattr(module.FoldGridSearchCV, "fit", spy)
+    sessions = sorted(set(utterances["session"]) - {HELD_OUT})
+    strict = train_moderator(utterances, model="RF-cw", sessions=sessions, quick=True, cost_untimely=3.0, n_jobs=1)
+    assert all(not train & val for train, val in seen["folds"]) and len(seen["folds"]) == 5
+    assert "balance" not in strict.inference.named_steps and strict.metadata["balance_on"] is None
+    lenient = train_moderator(utterances, model="RF-cw", sessions=sessions, quick=True, cost_untimely=0.3, n_jobs=1)
+    assert strict.threshold > 0.5 > lenient.threshold  # dearer untimely changes: a stricter threshold
+    timeline = {name: replay(m, utterances[utterances["session"] == HELD_OUT]) for name, m in
+                (("strict", strict), ("lenient", lenient))}
+    assert judge(timeline["strict"], "decision")["untimely_share"] < judge(timeline["lenient"], "decision")["untimely_share"]
+    with pytest.raises(ModeratorError, match="without threshold"):
+        train_moderator(utterances, sessions=sessions, quick=True, cost_untimely=2.0, threshold=0.6)

@@ -23,7 +23,7 @@ REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 def test_there_are_notebooks():
     assert [s.stem for s in SOURCES] == ["00_reproduction", "01_data", "02_features", "03_models", "04_baselines", "05_two_step",
                                          "06_sequential", "07_feature_sets", "08_feature_importance", "09_generalization",
-                                         "10_moderator"]
+                                         "10_moderator", "11_extraction"]
 
 
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)
@@ -153,6 +153,11 @@ def check_00_reproduction(recorded, data_dir):
     recap = recorded["recap"]
     assert recap["have"] == recap["cells"] > 100  # the committed full run has every published cell
     assert recap["seeds"] == 5 and abs(recap["test_difference"]) < 0.05  # on the test sets, close to the paper
+    headline = _records(recorded, "headline")
+    assert set(zip(headline["task"], headline["evaluation"])) == {
+        (t, e) for t in ("three_class", "step1", "step2") for e in ("paper's test", "paper's holdout", "unseen sessions")}
+    unseen = headline[headline["evaluation"] == "unseen sessions"]
+    assert ((unseen["ci_low"] <= unseen["our_best"]) & (unseen["our_best"] <= unseen["ci_high"])).all()
 
 
 def check_09_generalization(recorded, data_dir):
@@ -188,10 +193,18 @@ def check_10_moderator(recorded, data_dir):
     assert recorded["metadata"]["training_sessions"] and "2022-06-29_08-18-34" not in recorded["metadata"]["training_sessions"]
 
 
+def check_11_extraction(recorded, data_dir):
+    recap = recorded["recap"]
+    assert recap["found"] == recap["planted"] == 10 and recap["speakers_right"] == 1.0
+    assert recap["max_start_ms"] < 50 and recap["max_end_ms"] < 50  # the boundaries where they were planted
+    assert len(recorded["timeline"]) == recap["found"]
+
+
 CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
           "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
           "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance,
-          "09_generalization": check_09_generalization, "10_moderator": check_10_moderator}
+          "09_generalization": check_09_generalization, "10_moderator": check_10_moderator,
+          "11_extraction": check_11_extraction}
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from topicutils.reference import paper_scores
@@ -61,5 +62,23 @@ def test_the_provenance_names_the_modules_changed_since_the_record():
     from topicutils.reproduction import provenance
     record = _record() | {"modules": {"experiments": "a", "splits": "b"}}
     made = provenance(record, {"experiments": "a", "splits": "c", "evaluate": "d"})
-    assert made["changed"] == ["evaluate", "splits"] and made["commit"] == "abc1234"
+    assert made["changed"] == ["splits"] and made["new"] == ["evaluate"] and made["commit"] == "abc1234"
+    assert provenance(record, {"experiments": "a"})["changed"] == ["splits"]  # gone since: changed too
     assert provenance(_record(), {"experiments": "a"})["changed"] is None  # an older record names no modules
+
+
+def test_the_headline_names_the_papers_best_ours_and_the_best_on_unseen_sessions():
+    from topicutils.reproduction import headline
+
+    cells = pd.DataFrame([dict(table="Table 6", task="step1", group="all", features="all", set=s, model=m, paper=p,
+                               ours=o, **{"class": "macro"})
+                          for s, m, p, o in [("test", "RF", 0.74, 0.72), ("test", "DT", 0.70, 0.73),
+                                             ("holdout", "RF", 0.79, 0.66), ("holdout", "SVM", 0.75, 0.70)]])
+    sessionwise = {"records": {"09_generalization": {"summary": [
+        dict(task="step1", model="SPB", mean=0.9, ci_low=0.8, ci_high=0.95),  # a baseline is never the best model
+        dict(task="step1", model="HGB", mean=0.71, ci_low=0.66, ci_high=0.75),
+        dict(task="step1", model="RF", mean=0.70, ci_low=0.65, ci_high=0.74)]}}}
+    table = headline(cells, sessionwise).set_index("evaluation")
+    assert table.loc["paper's test", ["paper_model", "ours_same_model", "our_best_model"]].tolist() == ["RF", 0.72, "DT"]
+    assert table.loc["paper's holdout", "our_best"] == 0.70
+    assert table.loc["unseen sessions", ["our_best_model", "our_best", "ci_low"]].tolist() == ["HGB", 0.71, 0.66]

@@ -4,6 +4,10 @@ with JSON lines, as a robot's process (a ROS node, say) would.
     python -m topicutils train --out moderator.skops --exclude 2022-06-29_08-18-34
     python -m topicutils replay 2022-06-29_08-18-34 --model moderator.skops --plot replay.png
     python -m topicutils decide --model moderator.skops --participants p1 p2 < utterances.jsonl
+    python -m topicutils extract recordings/lab-01 --out lab-data
+
+``extract`` turns a folder of recordings (a WAV per participant, a Kinect body-tracking
+export: :mod:`topicutils.extract`) into one session of the dataset's schema.
 
 ``decide`` reads one JSON object per line: an utterance (its features, ``participant``,
 ``amount_speech``, ``duration_pause``), or ``{"discussion": [ids]}`` to begin a discussion. It
@@ -19,6 +23,7 @@ import math
 import sys
 
 from topicutils.moderator import Moderator, ModeratorError
+from topicutils.voice import RecordingError
 
 
 def _train(args) -> int:
@@ -29,7 +34,7 @@ def _train(args) -> int:
     sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
     moderator = train_moderator(utterances, model=args.model, task=args.task, features=args.features,
                                 sessions=sessions, quick=args.quick, threshold=args.threshold,
-                                random_state=args.seed, n_jobs=args.n_jobs)
+                                cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs)
     moderator.save(args.out)
     if args.onnx:
         moderator.to_onnx(args.onnx)
@@ -56,6 +61,14 @@ def _replay(args) -> int:
 
         plot_replay(timeline, f"session {args.session}").savefig(args.plot, dpi=120)
         print(f"plot written to {args.plot}")
+    return 0
+
+
+def _extract(args) -> int:
+    from topicutils.extract import extract_folder
+
+    csv, sequences = extract_folder(args.folder, args.out, args.session)
+    print(f"written {csv} and {sequences}")
     return 0
 
 
@@ -90,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     train = commands.add_parser("train", help="train a moderator and write it to a file")
     train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
-    train.add_argument("--model", default="RF", help="DT, RF or SVM (default RF)")
+    train.add_argument("--model", default="RF", help="DT, RF, SVM, HGB, LR or RF-cw (default RF)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
     train.add_argument("--features", default="all", help="all, acoustic or kinect")
     which = train.add_mutually_exclusive_group()
@@ -98,7 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     which.add_argument("--exclude", nargs="*", help="train on every session but these")
     train.add_argument("--onnx", help="also write the model and its preprocessing as ONNX to this file")
     train.add_argument("--quick", action="store_true", help="the model's quick grid")
-    train.add_argument("--threshold", type=float, help="say change when P(change) reaches this (binary tasks)")
+    point = train.add_mutually_exclusive_group()
+    point.add_argument("--threshold", type=float, help="say change when P(change) reaches this (binary tasks)")
+    point.add_argument("--cost-untimely", type=float,
+                       help="choose step 1's threshold on the CV's out-of-fold scores, an untimely change costing "
+                            "this many missed ones")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--n-jobs", type=int, default=None)
     train.add_argument("--variant", default="paper", choices=["paper", "public"])
@@ -110,9 +127,13 @@ def main(argv: list[str] | None = None) -> int:
     decide = commands.add_parser("decide", help="JSON lines of utterances on stdin, one decision per line on stdout")
     decide.add_argument("--model", required=True)
     decide.add_argument("--participants", nargs="*", help="start a discussion among these ids")
+    extract = commands.add_parser("extract", help="a folder of recordings into one session of the dataset's schema")
+    extract.add_argument("folder", help="<participant>.wav files (or audio.wav), body.json, optional session.json")
+    extract.add_argument("--out", required=True, help="the dataset folder to write the session into")
+    extract.add_argument("--session", help="the session's name (default: the folder's)")
     args = parser.parse_args(argv)
     try:
-        return {"train": _train, "replay": _replay, "decide": _decide}[args.command](args)
-    except ModeratorError as error:
+        return {"train": _train, "replay": _replay, "decide": _decide, "extract": _extract}[args.command](args)
+    except (ModeratorError, RecordingError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

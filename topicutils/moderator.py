@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 import sklearn
 from imblearn.pipeline import Pipeline as ImbPipeline
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from topicutils.baselines import SpeechPauseHeuristic
@@ -299,15 +299,26 @@ def _data_hash(rows: pd.DataFrame) -> str:
 
 def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = "step1", features: str = "all",
                     sessions=None, quick: bool = False, balance_on: str | None = None, prior_weight: float = 5.0,
-                    threshold: float | None = None, random_state: int = 0, n_jobs: int | None = None) -> Moderator:
+                    threshold: float | None = None, cost_untimely: float | None = None, inner: str = "session",
+                    random_state: int = 0, n_jobs: int | None = None) -> Moderator:
     """Train a moderator on ``sessions`` (default: all) of ``utterances``: the paper's
-    preprocessing and balancing, the model's grid searched by 5-fold CV on macro F1 (the
-    quick grid if ``quick``), then refitted on every training row. ``balance_on`` is the
-    feature the balancing reads (default: the first of a forward selection)."""
+    preprocessing and balancing (none for a model that weighs its classes), the model's
+    grid searched by 5-fold CV on macro F1 (the quick grid if ``quick``), then refitted on
+    every training row. The CV's folds are grouped by session (``inner="session"``, as a
+    moderator is for new groups) or stratified over utterances (``"stratified"``, the
+    paper's). ``balance_on`` is the feature the balancing reads (default: the first of a
+    forward selection on the same folds). Step 1 says *change* at ``threshold`` on
+    P(change), or, given ``cost_untimely`` (an untimely change's cost in missed changes),
+    at the threshold of least cost on the CV's out-of-fold scores
+    (:func:`topicutils.operating.cost_threshold`); else at the most probable class."""
     spec = model_spec(model)
     if spec.kind != "learned" or spec.inputs != "aggregated" or spec.stacked:
         raise ModeratorError(f"a moderator is trained from a scikit-learn model on the aggregated features; "
-                             f"{model!r} is not one (choose DT, RF or SVM)")
+                             f"{model!r} is not one (choose DT, RF, SVM, HGB, LR or RF-cw)")
+    if inner not in ("session", "stratified"):
+        raise ModeratorError(f"inner must be 'session' or 'stratified', not {inner!r}")
+    if cost_untimely is not None and (threshold is not None or task != "step1"):
+        raise ModeratorError("cost_untimely chooses step 1's threshold: give it for task step1, without threshold")
     chosen = utterances if sessions is None else utterances[utterances["session"].isin(list(sessions))]
     if chosen.empty:
         raise ModeratorError(f"none of the sessions {sessions} is in the data")
@@ -315,17 +326,24 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = 
     rows, y = rows.reset_index(drop=True), pd.Series(np.asarray(y, dtype=str))
     columns = feature_set(features)
     X = rows[columns + ["participant"]]
-    if balance_on is None:
+    groups = rows["session"].to_numpy() if inner == "session" else None
+    if balance_on is None and spec.balance:
         prepared = make_preprocessor(columns).fit_transform(X)
-        balance_on = forward_selection(prepared, y, 1, cv=5, random_state=random_state, n_jobs=n_jobs)["feature"].iloc[0]
-    pipe = ImbPipeline(preprocessing_steps(columns) + [("balance", make_balancer(balance_on, random_state=random_state)),
-                                                        ("model", spec.make(random_state))]).set_output(transform="pandas")
-    folds = StratifiedKFold(5, shuffle=True, random_state=random_state)
+        balance_on = forward_selection(prepared, y, 1, cv=5, random_state=random_state, n_jobs=n_jobs,
+                                       groups=groups)["feature"].iloc[0]
+    balance = [("balance", make_balancer(balance_on, random_state=random_state))] if spec.balance else []
+    pipe = ImbPipeline(preprocessing_steps(columns) + balance + [("model", spec.make(random_state))]
+                       ).set_output(transform="pandas")
+    splitter = (StratifiedGroupKFold if inner == "session" else StratifiedKFold)(5, shuffle=True, random_state=random_state)
+    folds = list(splitter.split(X, y, groups))
     search = FoldGridSearchCV(pipe, spec.param_grid(quick), cv=folds, n_jobs=n_jobs).fit(X, y)
+    if cost_untimely is not None:
+        threshold = _cost_threshold(search, X, y, folds, cost_untimely)
     final = pipe.set_params(**search.best_params_).fit(X, y)
     scaler = final.named_steps["zscore"]
     inference = Pipeline([(name, final.named_steps[name]) for name in ("impute", "minmax", "model")])
-    metadata = {"model": model, "features_set": features, "balance_on": balance_on,
+    metadata = {"model": model, "features_set": features, "balance_on": balance_on if spec.balance else None,
+                "inner_cv": inner, "cost_untimely": cost_untimely, "threshold": threshold,
                 "training_sessions": sorted(map(str, chosen["session"].unique())), "data_hash": _data_hash(chosen),
                 "cv_macro_f1": float(search.best_score_), "best_params": {k: str(v) for k, v in search.best_params_.items()},
                 "versions": {"scikit-learn": sklearn.__version__, "numpy": np.__version__, "pandas": pd.__version__},
@@ -333,3 +351,17 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = 
     return Moderator(columns, [str(c) for c in final.classes_], task, inference,
                      scaler.participant_mean_.mean().to_numpy(), (scaler.participant_std_ ** 2).mean().to_numpy(),
                      scaler.near_constant_.to_numpy(), prior_weight, threshold, metadata)
+
+
+def _cost_threshold(search: FoldGridSearchCV, X: pd.DataFrame, y: pd.Series, folds, cost_untimely: float) -> float:
+    """Step 1's threshold of least cost on the out-of-fold P(change) of the search's best
+    fold models (each scores the validation rows it did not see)."""
+    from topicutils.operating import cost_threshold
+
+    if not hasattr(search.best_estimators_[0], "predict_proba"):
+        raise ModeratorError("cost_untimely needs a model with probabilities; the RBF SVM has none (choose another)")
+    score = np.empty(len(y))
+    for member, (_, val) in zip(search.best_estimators_, folds):
+        proba = member.predict_proba(X.iloc[val])
+        score[val] = proba[:, list(member.classes_).index(APPROPRIATE_OR_NEEDED)]
+    return cost_threshold(y.to_numpy() == APPROPRIATE_OR_NEEDED, score, cost_untimely)

@@ -487,3 +487,38 @@ def plot_precision_recall(curves: pd.DataFrame, points: pd.DataFrame | None = No
     sns.despine(ax=ax)
     fig.tight_layout()
     return fig
+
+
+def plot_extracted_utterances(found: pd.DataFrame, planted: pd.DataFrame) -> plt.Figure:
+    """One lane per participant: the planted utterances (light) and those the voice
+    activity found (dark), on the recording's time axis (``found``: active, start_0,
+    end_0; ``planted``: speaker, start, end)."""
+    lanes = sorted(set(planted["speaker"]) | set(found["active"]))
+    fig, ax = plt.subplots(figsize=(10, 0.6 * len(lanes) + 1.2))
+    for k in lanes:
+        mine = planted[planted["speaker"] == k]
+        ax.broken_barh(list(zip(mine["start"], mine["end"] - mine["start"])), (k - 0.4, 0.35), color="#9ECAE9")
+        got = found[found["active"] == k]
+        ax.broken_barh(list(zip(got["start_0"], got["end_0"] - got["start_0"])), (k + 0.05, 0.35), color="#1F4E79")
+    ax.set(yticks=lanes, yticklabels=[f"participant {k}" for k in lanes], xlabel="seconds from the recording's start",
+           title="planted (light) and found (dark) utterances")
+    ax.invert_yaxis()
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_feature_ranges(published: pd.DataFrame, extracted: pd.DataFrame, columns) -> plt.Figure:
+    """For each column, the published values' distribution (histogram) with the
+    extracted ones as ticks beneath it: do they live on the same scale?"""
+    columns = list(columns)
+    fig, axes = plt.subplots(1, len(columns), figsize=(3.0 * len(columns), 2.6), squeeze=False)
+    for ax, column in zip(axes[0], columns):
+        values = published[column].dropna()
+        ax.hist(values, bins=40, color="#BBBBBB", density=True)
+        ax.plot(extracted[column], np.zeros(len(extracted)), "|", color="#C44E52", markersize=14, mew=1.5)
+        ax.set(title=column.removeprefix("acoustic_").removeprefix("kinect_"), yticks=[])
+        ax.title.set_fontsize(8)
+        sns.despine(ax=ax, left=True)
+    fig.tight_layout()
+    return fig

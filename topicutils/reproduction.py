@@ -19,6 +19,8 @@ from topicutils.reference import paper_scores
 
 #: The committed record of the latest full run.
 FULL_RECORD = PROJECT_ROOT / "benchmarks" / "results" / "book-full.json"
+#: The committed record of the latest full run of the session-wise chapter.
+SESSIONWISE_RECORD = PROJECT_ROOT / "benchmarks" / "results" / "sessionwise-full.json"
 #: For each of the paper's tables, the (chapter, recorded table) pairs that hold our scores.
 SOURCES = {
     "Table 1": [("03_models", "table1"), ("06_sequential", "table1")],
@@ -90,12 +92,49 @@ def largest_differences(comparison: pd.DataFrame, n: int = 10) -> pd.DataFrame:
 
 
 def provenance(record: dict, modules: dict[str, str] | None = None) -> dict:
-    """What made the record (commit, date, machine, wall time) and which computing modules
-    have changed since (``modules``: today's fingerprints, by module; ``changed`` is None
-    where the record names none)."""
+    """What made the record (commit, date, machine, wall time) and which of the modules
+    it names have changed or gone since (``modules``: today's fingerprints, by module;
+    ``changed`` is None where the record names none). Modules added since are listed as
+    ``new``: they cannot change the record's chapters without a change to a module that
+    calls them."""
     made_with = record.get("modules")
-    changed = None if modules is None or made_with is None else \
-        sorted(name for name in set(modules) | set(made_with) if modules.get(name) != made_with.get(name))
+    changed = new = None
+    if modules is not None and made_with is not None:
+        changed = sorted(name for name in made_with if modules.get(name) != made_with[name])
+        new = sorted(set(modules) - set(made_with))
     return dict(commit=record.get("commit", "?"), date=record.get("date", "?"), cores=record.get("cores"),
                 complete=bool(record.get("complete")), minutes=round(record.get("total_seconds", float("nan")) / 60, 1),
-                seeds=record["records"].get("03_models", {}).get("n_seeds"), changed=changed)
+                seeds=record["records"].get("03_models", {}).get("n_seeds"), changed=changed, new=new)
+
+
+#: The paper's tables with both evaluation sets on all features, by task.
+HEADLINE_TABLES = {"three_class": "Table 1", "step1": "Table 6", "step2": "Table 7"}
+#: Rows of the session-wise summary that are baselines, not models.
+BASELINES = ("SPB", "majority", "stratified")
+
+
+def headline(comparison: pd.DataFrame, sessionwise: dict | None = None) -> pd.DataFrame:
+    """Per task (all sessions, all features): the paper's best model on its test and
+    holdout sets with its score, ours for that model, and our best; and, from a
+    session-wise run's record, our best model on unseen sessions with its 95 % interval."""
+    rows = []
+    for task_name, table in HEADLINE_TABLES.items():
+        part = comparison[(comparison["table"] == table) & (comparison["task"] == task_name)
+                          & (comparison["group"] == "all") & (comparison["features"] == "all")
+                          & (comparison["class"] == "macro")]
+        for set_name in ("test", "holdout"):
+            cells = part[part["set"] == set_name]
+            if cells.empty:
+                continue
+            paper, ours = cells.loc[cells["paper"].idxmax()], cells.loc[cells["ours"].idxmax()]
+            rows.append(dict(task=task_name, evaluation=f"paper's {set_name}", paper_model=paper["model"],
+                             paper=paper["paper"], ours_same_model=paper["ours"], our_best_model=ours["model"],
+                             our_best=ours["ours"]))
+        if sessionwise is not None:
+            summary = pd.DataFrame(sessionwise["records"]["09_generalization"]["summary"])
+            models = summary[(summary["task"] == task_name) & ~summary["model"].isin(BASELINES)]
+            if len(models):
+                best = models.loc[models["mean"].idxmax()]
+                rows.append(dict(task=task_name, evaluation="unseen sessions", our_best_model=best["model"],
+                                 our_best=best["mean"], ci_low=best["ci_low"], ci_high=best["ci_high"]))
+    return pd.DataFrame(rows)
