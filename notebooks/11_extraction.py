@@ -68,15 +68,29 @@ errors = pd.DataFrame({"start error (ms)": 1000 * (matched["found_start"] - matc
 errors.describe().loc[["mean", "max"]].round(1)
 
 # %% [markdown]
+# ## What the published columns are
+# The paper names its features, not the tools or units. Their values tell: the energy
+# columns reach down to {glue:text}`energy_floor:.2f` and up to about −1.3, the range of
+# openSMILE's log energy (the natural log of a frame's mean squared sample) on a
+# close-talk microphone; the pitch columns lie between {glue:text}`pitch_low:.2f`
+# and {glue:text}`pitch_high:.0f` Hz (22,050 Hz over lags of 319 and 10 samples: an
+# autocorrelation tracker's bounds, not openSMILE's), and the voice-quality means have 0
+# as their 5th percentile (unvoiced frames averaged in as 0, as openSMILE writes them):
+
+# %%
+published = load_utterances()
+acoustic = [c for c in published.columns if c.startswith("acoustic_")]
+published[acoustic].describe(percentiles=[0.05, 0.5, 0.95]).T[["min", "5%", "50%", "95%", "max"]].round(4)
+
+# %% [markdown]
 # ## The features beside the published ones
 # The published values of a few features (grey) and the synthetic session's (red ticks).
 # They need not agree: synthetic speech and still bodies are not a discussion. The point
-# is the scale: the energy is a log RMS amplitude on the published scale, the voice
+# is the scale: the energy is openSMILE's log energy as the published one appears to be, the voice
 # quality is openSMILE's, while the pitch is eGeMAPS's F0 in Hz over voiced frames, whose
 # range is narrower than the published tracker's (see `topicutils.acoustics`).
 
 # %%
-published = load_utterances()
 columns = ["acoustic_energy_mean_before", "acoustic_pitch_mean_before", "acoustic_jitterLocal_sma3nz_before",
            "kinect_left_hand_y_speaker_before", "kinect_head_to_robot_listeners_before"]
 plot_feature_ranges(published, extracted, columns);
@@ -97,6 +111,9 @@ plot_replay(timeline, "the synthetic session, extracted and decided online");
 results.record("11_extraction", plan=plan, errors=errors, extracted=extracted[["active", "start_0", "end_0"]],
                timeline=timeline)
 results.glue("11_extraction", planted=len(plan), found=len(extracted),
+             energy_floor=float(published[[c for c in acoustic if "energy" in c]].min().min()),
+             pitch_low=float(published["acoustic_pitch_min_before"].min()),
+             pitch_high=float(published["acoustic_pitch_max_before"].max()),
              speakers_right=float((matched["found_speaker"] == matched["speaker"]).mean()),
              max_start_ms=float(errors["start error (ms)"].max()), max_end_ms=float(errors["end error (ms)"].max()),
              changes=int((timeline["decision"] != "not appropriate").sum()));

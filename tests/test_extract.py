@@ -90,7 +90,8 @@ def test_pitch_and_jitter_of_a_tone_come_out_as_planted(jitter):
     assert features["acoustic_pitch_mean_before"] == pytest.approx(150.0, rel=0.02)
     voiced = frames.loc[(frames.index > 0.5) & (frames.index <= 2.5), "jitterLocal_sma3nz"]
     assert voiced.mean() == pytest.approx(2 * jitter, rel=0.5)  # openSMILE's local jitter of alternating periods
-    assert -10.6 < features["acoustic_energy_mean_before"] < 0  # a log RMS amplitude, as the published energy
+    amplitude = synthetic.tone(150.0, 3.0, jitter=jitter)[int(0.5 * RATE):int(2.5 * RATE)]
+    assert features["acoustic_energy_mean_before"] == pytest.approx(np.log(np.mean(amplitude ** 2)), abs=0.1)
 
 
 def test_body_features_are_the_planted_lean_hand_movement_and_head_direction(recording):
@@ -173,3 +174,17 @@ def test_frames_without_bodies_leave_gaps_not_guesses(recording):
     assert table.iloc[1][list(FEATURE_COLUMNS)].notna().all()
     coverage = body.coverage(body.participant_signals(joints, {10: 0, 11: 1}, lambda t: np.full(len(t), -1)), 2, seconds)
     assert (coverage["tracked_share"] < 1 - 4.9 / seconds).all()
+
+
+def test_a_dropped_joint_leaves_its_frames_out_and_the_sequences_hold_the_planted_lean(recording):
+    folder, _, channels = recording
+    export = json.loads((folder / "body.json").read_text())
+    for frame in export["frames"][60:90]:  # participant 0's left hand lost for a second
+        frame["bodies"][0]["joint_positions"][body.JOINTS.index("HAND_LEFT")] = None
+    joints = body.joints_from_export(export)
+    assert joints["HAND_LEFT_x"].isna().sum() == 30
+    table, entries = extract.extract_session(channels, RATE, joints)
+    assert table[list(FEATURE_COLUMNS)].notna().all().all()  # the other frames still count
+    for entry, speaker in zip(entries, table["active"]):
+        np.testing.assert_allclose(entry["kinect_spine_x_speaker"], 0.05 * (speaker + 1), atol=1e-6)
+        assert entry["acoustic_stamp"][8] == pytest.approx(entry["end"])  # the ninth sample is at the end

@@ -14,9 +14,10 @@ data in the extraction chapter):
   averaged over *every* frame of the window, unvoiced frames counting as 0 (openSMILE's
   value there); the published means have 0 as their 5th percentile, which only that
   averaging gives;
-- ``energy``: not an openSMILE output; its values (−10.5 … −1.3, floored at −10.52 =
-  ln 2.7·10⁻⁵) are those of the natural log of a frame's RMS amplitude, which is what
-  :func:`topicutils.voice.log_energy` computes, 10 ms frames;
+- ``energy``: not an eGeMAPSv02 descriptor; its values (−12.4 … −1.3 nepers, quiet
+  frames near −10.5) fit openSMILE's log energy, the natural log of a frame's mean
+  squared sample (a close-talk noise floor near −46 dBFS, loud speech near −6 dBFS),
+  which is what :func:`topicutils.voice.log_energy` computes on 10 ms frames;
 - ``pitch``: in Hz, and again not openSMILE's (the published minimum of 69.12 Hz and
   maximum of 2,205 Hz are 22,050 Hz over lags of 319 and 10 samples, an autocorrelation
   tracker's bounds); here it is eGeMAPSv02's F0 (semitones from 27.5 Hz) in Hz, over the
@@ -47,7 +48,7 @@ def _smile():
 def descriptors(signal: np.ndarray, rate: int) -> pd.DataFrame:
     """Frame-level descriptors of one channel, indexed by each frame's centre (seconds
     from the start): the voice-quality descriptors, ``pitch`` (Hz; NaN where unvoiced)
-    and ``energy`` (the log RMS of the 10 ms frame around that time)."""
+    and ``energy`` (the log energy of the 10 ms frame around that time)."""
     lld = _smile().process_signal(np.asarray(signal, dtype=np.float32), rate)
     starts = lld.index.get_level_values("start").total_seconds().to_numpy()
     ends = lld.index.get_level_values("end").total_seconds().to_numpy()

@@ -26,6 +26,7 @@ camera). Choices the paper leaves open, stated here:
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +70,8 @@ def joints_from_export(export: dict, path: str = "the export") -> pd.DataFrame:
         if "timestamp_usec" not in frame:
             raise RecordingError(f"{path}, frame {f}: no timestamp_usec")
         for body in frame.get("bodies") or []:
-            positions = np.asarray(body.get("joint_positions", []), dtype=float)
+            positions = np.asarray([[np.nan] * 3 if p is None else p for p in body.get("joint_positions", [])],
+                                   dtype=float)  # a joint the tracker lost may be written as null
             if positions.shape != (len(names), 3):
                 raise RecordingError(f"{path}, frame {f}, body {body.get('body_id')}: joint_positions has shape "
                                      f"{positions.shape}, expected ({len(names)}, 3)")
@@ -141,10 +143,14 @@ def participant_signals(joints: pd.DataFrame, body_ids: dict[int, int], speaker_
 
 
 def _window_value(part: pd.DataFrame, signal: str, grad: bool) -> float:
-    values = part[signal].to_numpy()
-    if grad:
-        return float(np.mean(np.abs(np.diff(values)))) if len(values) > 1 else np.nan
-    return float(values.mean()) if len(values) else np.nan
+    """A window's mean (or mean absolute step) over the frames where the joint was
+    tracked: a joint that drops out (NaN) leaves its frames, and the steps next to them, out."""
+    values = part[signal].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a window with no tracked frame: NaN, as stated
+        if grad:
+            return float(np.nanmean(np.abs(np.diff(values)))) if len(values) > 1 else np.nan
+        return float(np.nanmean(values)) if len(values) else np.nan
 
 
 def _role_values(signals: pd.DataFrame, speaker: int, start: float, stop: float) -> dict[str, dict[str, float]]:

@@ -9,7 +9,7 @@ where no annotation is given), so a trained moderator can replay the lab's own s
 1. utterances from voice activity (:mod:`topicutils.voice`: the paper's 750 ms rule,
    crosstalk to the louder channel, speaker = channel);
 2. acoustic features of the speaker's channel (:mod:`topicutils.acoustics`: openSMILE's
-   eGeMAPSv02 descriptors, log RMS energy);
+   eGeMAPSv02 descriptors, its log energy);
 3. body, hand and head features of every participant (:mod:`topicutils.body`);
 4. the 4 Hz sequences, 17 samples from 2 s before to 2 s after each utterance's end, each
    summarising the ``width`` (0.5 s) up to it.

@@ -36,7 +36,7 @@ def speech(text: str, rate: int = RATE, voice: str = "en", speed: int = 160) -> 
                        capture_output=True)
         signal, native = soundfile.read(path, dtype="float64")
     signal = resample_poly(signal, rate, native) if native != rate else signal
-    voiced = np.flatnonzero(log_energy(signal, rate) > np.log(0.01))
+    voiced = np.flatnonzero(log_energy(signal, rate) > np.log(1e-4))  # louder than −40 dBFS
     frame = int(0.01 * rate)
     return signal[voiced[0] * frame:(voiced[-1] + 1) * frame] * 0.5
 

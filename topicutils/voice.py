@@ -4,10 +4,10 @@ The paper detects utterances by voice activity with a silence threshold of 750 m
 (Hadjiantonis et al., 2024, Sec. III): a pause shorter than that does not end an
 utterance. Its detector is not named and no raw audio is public, so this one is a plain,
 stated energy detector on 10 ms frames, the same log energy the acoustic features use
-(:func:`log_energy`):
+(:func:`log_energy`, openSMILE's log energy):
 
 - a frame of a channel is *voiced* where its log energy exceeds the channel's noise floor
-  (its 10th percentile) by ``margin`` (natural-log units; 2.3 ≈ 10 dB of amplitude);
+  (its 10th percentile) by ``margin`` (nepers of power; 2.3 = 10 dB);
 - *crosstalk* between close-talk microphones (a neighbour's voice leaks into every
   microphone, fainter): where several channels are voiced at once, a frame belongs to
   the loudest only, unless another is within ``overlap`` of it (both then speak);
@@ -31,8 +31,8 @@ import pandas as pd
 FRAME = 0.01
 #: The paper's silence threshold: a shorter pause does not end an utterance (seconds).
 MIN_SILENCE = 0.75
-#: The published energy columns' floor (their minimum, −10.52, is the natural log of 2.7e-5).
-ENERGY_FLOOR = float(np.log(2.7e-5))
+#: openSMILE's floor of the log energy's argument (its ``cEnergy`` component).
+ENERGY_FLOOR = float(np.log(8.674676e-19))
 
 
 class RecordingError(ValueError):
@@ -66,13 +66,13 @@ def read_channels(paths) -> tuple[np.ndarray, int]:
 
 
 def log_energy(signal: np.ndarray, rate: int, frame: float = FRAME) -> np.ndarray:
-    """The natural log of each frame's RMS amplitude (non-overlapping frames of ``frame``
-    seconds), floored at :data:`ENERGY_FLOOR` as the published energy columns are."""
+    """Each frame's log energy as openSMILE's ``cEnergy`` defines it, the natural log of
+    the mean squared sample (non-overlapping frames of ``frame`` seconds), its argument
+    floored at openSMILE's 8.67·10⁻¹⁹."""
     size = max(int(round(frame * rate)), 1)
     n = len(signal) // size
     frames = np.asarray(signal[: n * size], dtype=float).reshape(n, size)
-    rms = np.sqrt(np.mean(frames ** 2, axis=1))
-    return np.maximum(np.log(np.maximum(rms, 1e-12)), ENERGY_FLOOR)
+    return np.log(np.maximum(np.mean(frames ** 2, axis=1), np.exp(ENERGY_FLOOR)))
 
 
 def check_channels(channels: np.ndarray, rate: int, clipped_share: float = 0.001) -> None:
