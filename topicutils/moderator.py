@@ -203,13 +203,9 @@ class Moderator:
         change = next(c for c in self.classes if c != NOT_APPROPRIATE)
         return change if probabilities[change] >= self.threshold else NOT_APPROPRIATE
 
-    def _read(self, utterance) -> tuple[np.ndarray, str, dict]:
-        """The features (in order), the speaker and the rule's inputs of one utterance,
-        checked: every field present, every feature a finite number."""
-        if isinstance(utterance, pd.Series):
-            utterance = utterance.to_dict()
-        if not isinstance(utterance, Mapping):
-            raise ModeratorError(f"an utterance is a mapping of field to value, not {type(utterance).__name__}")
+    def _named_problem(self, utterance: Mapping) -> np.ndarray:
+        """Raise the error that names what is wrong with an utterance's fields (missing, or
+        not a number); return its feature values if nothing is."""
         missing = [f for f in list(UTTERANCE_FIELDS) + self.features if f not in utterance]
         if missing:
             raise ModeratorError(f"the utterance lacks {len(missing)} field(s): {missing[:5]}"
@@ -220,8 +216,23 @@ class Moderator:
                 values[i] = float(utterance[name])
             except (TypeError, ValueError):
                 raise ModeratorError(f"feature {name!r} is {utterance[name]!r}, not a number") from None
-        bad = [name for name, v in zip(self.features, values) if not math.isfinite(v)]
-        if bad:
+        return values
+
+    def _read(self, utterance) -> tuple[np.ndarray, str, dict]:
+        """The features (in order), the speaker and the rule's inputs of one utterance,
+        checked: every field present, every feature a finite number."""
+        if isinstance(utterance, pd.Series):
+            utterance = utterance.to_dict()
+        if not isinstance(utterance, Mapping):
+            raise ModeratorError(f"an utterance is a mapping of field to value, not {type(utterance).__name__}")
+        try:  # the common case in one pass; any problem is named below
+            values = np.fromiter((utterance[name] for name in self.features), float, len(self.features))
+        except (KeyError, TypeError, ValueError):
+            values = self._named_problem(utterance)
+        if not all(field in utterance for field in UTTERANCE_FIELDS):
+            self._named_problem(utterance)
+        if not np.isfinite(values).all():
+            bad = [name for name, v in zip(self.features, values) if not math.isfinite(v)]
             raise ModeratorError(f"feature(s) {bad[:5]} are not finite numbers (NaN or inf): the moderator does not "
                                  "guess a missing feature")
         speech = utterance["amount_speech"]
