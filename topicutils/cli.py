@@ -28,13 +28,27 @@ from topicutils.voice import RecordingError
 
 def _train(args) -> int:
     from topicutils.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.models import model
     from topicutils.moderator import train_moderator
 
     utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
     sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
-    moderator = train_moderator(utterances, model=args.model, task=args.task, features=args.features,
-                                sessions=sessions, quick=args.quick, threshold=args.threshold,
-                                cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs)
+    if model(args.model).inputs == "sequence":  # the GRU or LSTM, on the 4 Hz sequences
+        from topicutils.sequence_moderator import train_sequence_moderator
+
+        if args.cost_untimely is not None:
+            raise ModeratorError("--cost-untimely chooses the threshold of the aggregated models; give --threshold")
+        from topicutils.sequences import load_sequences, wide_sequences
+
+        sequences = load_sequences(utterances)
+        wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
+        moderator = train_sequence_moderator(utterances, wide, model=args.model, task=args.task, sessions=sessions,
+                                             quick=args.quick, threshold=args.threshold, random_state=args.seed,
+                                             n_jobs=args.n_jobs)
+    else:
+        moderator = train_moderator(utterances, model=args.model, task=args.task, features=args.features,
+                                    sessions=sessions, quick=args.quick, threshold=args.threshold,
+                                    cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs)
     moderator.save(args.out)
     if args.onnx:
         moderator.to_onnx(args.onnx)
@@ -52,7 +66,7 @@ def _replay(args) -> int:
     session = utterances[utterances["session"] == args.session]
     if session.empty:
         raise ModeratorError(f"session {args.session!r} is not in the {args.variant} data")
-    timeline = replay(Moderator.load(args.model), session)
+    timeline = replay(Moderator.load(args.model), session)  # the aggregated features' moderators
     print(timeline.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     for who in ("decision", "rule"):
         print(("model" if who == "decision" else "rule ") + ": " + json.dumps(judge(timeline, who)))
@@ -77,7 +91,9 @@ def _clean(value):
 
 
 def _decide(args) -> int:
-    moderator = Moderator.load(args.model)
+    from topicutils.sequence_moderator import load_moderator
+
+    moderator = load_moderator(args.model)
     if args.participants:
         moderator.start(args.participants)
     for number, line in enumerate(sys.stdin, 1):
@@ -103,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     train = commands.add_parser("train", help="train a moderator and write it to a file")
     train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
-    train.add_argument("--model", default="RF", help="DT, RF, SVM, HGB, LR or RF-cw (default RF)")
+    train.add_argument("--model", default="RF", help="DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default RF)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
     train.add_argument("--features", default="all", help="all, acoustic or kinect")
     which = train.add_mutually_exclusive_group()

@@ -77,6 +77,14 @@ class Decision:
         return asdict(self)
 
 
+def rule_decision(rule: SpeechPauseHeuristic, amount_speech: float, duration_pause: float) -> str:
+    """The speech-and-pause rule on one utterance: SpeechPauseHeuristic.predict's test
+    on scalars (a one-row table would cost more than the model; tests hold them equal)."""
+    pause = 0.0 if not math.isfinite(duration_pause) else duration_pause
+    change = amount_speech >= rule.speech and pause >= rule.pause
+    return APPROPRIATE_OR_NEEDED if change else NOT_APPROPRIATE
+
+
 class OnlineStats:
     """Running mean and variance of one participant's features, starting from the
     training population's (``prior_weight`` pseudo-utterances of it); NaN values are
@@ -191,11 +199,7 @@ class Moderator:
         return Decision(decision, by_class, self._rule_decision(**rule_inputs), decision != NOT_APPROPRIATE)
 
     def _rule_decision(self, amount_speech: float, duration_pause: float) -> str:
-        """The speech-and-pause rule on one utterance: SpeechPauseHeuristic.predict's test
-        on scalars (a one-row table would cost more than the model; tests hold them equal)."""
-        pause = 0.0 if not math.isfinite(duration_pause) else duration_pause
-        change = amount_speech >= self._rule.speech and pause >= self._rule.pause
-        return APPROPRIATE_OR_NEEDED if change else NOT_APPROPRIATE
+        return rule_decision(self._rule, amount_speech, duration_pause)
 
     def _choose(self, probabilities: dict[str, float]) -> str:
         if self.threshold is None or len(self.classes) != 2:
