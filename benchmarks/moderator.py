@@ -3,9 +3,12 @@ out, online normalisation included), per backend, and the load time of its file.
 
     python benchmarks/moderator.py            # writes benchmarks/results/moderator.json
 
-A moderator (random forest on step 1, the quick grid unless ``--full``) is trained on every
-session but one; that session's utterances are decided one at a time, ``--repeats`` times,
-with scikit-learn and with ONNX Runtime, on one thread. The file names the commit.
+Two moderators (a random forest on the aggregated features and a GRU on the 4 Hz
+sequences, step 1, the quick grids unless ``--full``) are trained on every session but
+one; that session's utterances are decided one at a time, ``--repeats`` times, with the
+model's own library (scikit-learn, PyTorch) and with ONNX Runtime, on one thread. The GRU
+sees the rows whose sequences are complete (it refuses missing samples). The file names
+the commit.
 """
 
 from __future__ import annotations
@@ -36,41 +39,61 @@ def _latencies(moderator, rows: list[dict], participants, repeats: int) -> np.nd
     return np.array(times) * 1000
 
 
+def _measure(moderator, load, suffix: str, rows: list[dict], participants, repeats: int) -> dict:
+    """Save and load the moderator (timed), then time its decisions with each backend."""
+    with tempfile.TemporaryDirectory() as scratch:
+        path = moderator.save(Path(scratch) / f"moderator{suffix}")
+        start = time.perf_counter()
+        loaded = load(path)
+        load_seconds = time.perf_counter() - start
+        size = path.stat().st_size
+    report = dict(params=moderator.metadata["best_params"], decisions=len(rows) * repeats, file_bytes=size,
+                  load_seconds=round(load_seconds, 3), backends={})
+    for backend in (loaded.backend, "onnx"):
+        if backend == "onnx":
+            loaded.use_onnx()
+        ms = _latencies(loaded, rows, participants, repeats)
+        report["backends"][backend] = {"p50_ms": round(float(np.percentile(ms, 50)), 4),
+                                       "p99_ms": round(float(np.percentile(ms, 99)), 4)}
+        print(moderator.metadata["model"], backend, report["backends"][backend], flush=True)
+    return report
+
+
 def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
     from topicutils.dataset import PAPER_VARIANT, load_utterances
     from topicutils.moderator import Moderator, train_moderator
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import git_commit
+    from topicutils.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
+    from topicutils.sequences import load_sequences, wide_sequences
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--full", action="store_true", help="the model's full grid")
+    parser.add_argument("--full", action="store_true", help="the models' full grids")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     utterances = load_utterances(**PAPER_VARIANT)
     others = sorted(set(utterances["session"]) - {HELD_OUT})
-    moderator = train_moderator(utterances, sessions=others, quick=not args.full, n_jobs=1)
     session = utterances[utterances["session"] == HELD_OUT].sort_values("end")
-    rows = [row.to_dict() for _, row in session.iterrows()]
-    with tempfile.TemporaryDirectory() as scratch:
-        path = moderator.save(Path(scratch) / "moderator.skops")
-        start = time.perf_counter()
-        loaded = Moderator.load(path)
-        load_seconds = time.perf_counter() - start
-        size = path.stat().st_size
+    participants = session["participant"].unique()
     report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), model="RF", params=moderator.metadata["best_params"],
-                  decisions=len(rows) * args.repeats, file_bytes=size, load_seconds=round(load_seconds, 3), backends={})
-    for backend in ("sklearn", "onnx"):
-        if backend == "onnx":
-            loaded.use_onnx()
-        ms = _latencies(loaded, rows, session["participant"].unique(), args.repeats)
-        report["backends"][backend] = {"p50_ms": round(float(np.percentile(ms, 50)), 4),
-                                       "p99_ms": round(float(np.percentile(ms, 99)), 4)}
-        print(backend, report["backends"][backend], flush=True)
+                  cores=os.cpu_count(), held_out=HELD_OUT, models={})
+    forest = train_moderator(utterances, sessions=others, quick=not args.full, n_jobs=1)
+    report["models"]["RF"] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
+                                      participants, args.repeats)
+    sequences = load_sequences(utterances)
+    wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
+    complete = sequences.complete
+    gru = train_sequence_moderator(utterances[complete].reset_index(drop=True), wide[complete].reset_index(drop=True),
+                                   sessions=others, quick=not args.full, n_jobs=1)
+    rows = [sequence_utterance(row, wide.loc[i]) for i, row in session.iterrows() if complete[i]]
+    report["models"]["GRU"] = _measure(gru, SequenceModerator.load, ".zip", rows, participants, args.repeats)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "moderator.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"load {load_seconds:.3f} s; written {RESULTS / 'moderator.json'}")
+    print(f"written {RESULTS / 'moderator.json'}")
 
 
 if __name__ == "__main__":

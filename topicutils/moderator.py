@@ -77,6 +77,25 @@ class Decision:
         return asdict(self)
 
 
+def speaker_stats(session: dict | None, speaker: str) -> "OnlineStats":
+    """The running statistics of a discussion's speaker; an error if no discussion was
+    started or the speaker is not in it."""
+    if session is None:
+        raise ModeratorError("no discussion started: call start(participants) first")
+    if speaker not in session:
+        raise ModeratorError(f"unknown speaker {speaker!r}: the discussion was started with {sorted(session)}")
+    return session[speaker]
+
+
+def choose(probabilities: dict[str, float], threshold: float | None) -> str:
+    """The decision from the class probabilities: the most probable class, or for a
+    binary task with a ``threshold``, *change* where its probability reaches it."""
+    if threshold is None or len(probabilities) != 2:
+        return max(probabilities, key=probabilities.get)
+    change = next(c for c in probabilities if c != NOT_APPROPRIATE)
+    return change if probabilities[change] >= threshold else NOT_APPROPRIATE
+
+
 def rule_decision(rule: SpeechPauseHeuristic, amount_speech: float, duration_pause: float) -> str:
     """The speech-and-pause rule on one utterance: SpeechPauseHeuristic.predict's test
     on scalars (a one-row table would cost more than the model; tests hold them equal)."""
@@ -183,11 +202,7 @@ class Moderator:
         """Decide after one utterance (a mapping or a row in the dataset's schema: its
         features, the speaker's ``participant`` id, ``amount_speech`` and ``duration_pause``)."""
         values, speaker, rule_inputs = self._read(utterance)
-        if self._session is None:
-            raise ModeratorError("no discussion started: call start(participants) first")
-        if speaker not in self._session:
-            raise ModeratorError(f"unknown speaker {speaker!r}: the discussion was started with {sorted(self._session)}")
-        stats = self._session[speaker]
+        stats = speaker_stats(self._session, speaker)
         stats.update(values)
         z = np.where(self.constant, 0.0, stats.zscore(values))
         if self._onnx is None:
@@ -195,17 +210,11 @@ class Moderator:
         else:
             probabilities = self._onnx.run(["probabilities"], {"X": z[None].astype(np.float32)})[0][0]
         by_class = dict(zip(self.classes, map(float, probabilities)))
-        decision = self._choose(by_class)
+        decision = choose(by_class, self.threshold)
         return Decision(decision, by_class, self._rule_decision(**rule_inputs), decision != NOT_APPROPRIATE)
 
     def _rule_decision(self, amount_speech: float, duration_pause: float) -> str:
         return rule_decision(self._rule, amount_speech, duration_pause)
-
-    def _choose(self, probabilities: dict[str, float]) -> str:
-        if self.threshold is None or len(self.classes) != 2:
-            return max(probabilities, key=probabilities.get)
-        change = next(c for c in self.classes if c != NOT_APPROPRIATE)
-        return change if probabilities[change] >= self.threshold else NOT_APPROPRIATE
 
     def _named_problem(self, utterance: Mapping) -> np.ndarray:
         """Raise the error that names what is wrong with an utterance's fields (missing, or

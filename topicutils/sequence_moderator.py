@@ -35,14 +35,14 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from torch import nn
 
 from topicutils.features import SEQUENCE_SIGNALS
-from topicutils.moderator import UTTERANCE_FIELDS, Decision, ModeratorError, OnlineStats, rule_decision
+from topicutils.moderator import UTTERANCE_FIELDS, Decision, ModeratorError, OnlineStats, choose, rule_decision, speaker_stats
 from topicutils.models import model as model_spec
 from topicutils.preprocessing import SequenceScaler
 from topicutils.recurrent import VariationalRecurrent
 from topicutils.sampling import make_balancer
 from topicutils.search import FoldGridSearchCV
 from topicutils.sequences import sequence_column
-from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
+from topicutils.tasks import NOT_APPROPRIATE
 from topicutils.tasks import task as get_task
 
 FORMAT = "topicutils-sequence-moderator/1"
@@ -99,11 +99,7 @@ class SequenceModerator:
         """Decide after one utterance: its 47 signals as 17 samples each, ``participant``,
         ``amount_speech`` and ``duration_pause``."""
         values, speaker, rule_inputs = self._read(utterance)
-        if self._session is None:
-            raise ModeratorError("no discussion started: call start(participants) first")
-        if speaker not in self._session:
-            raise ModeratorError(f"unknown speaker {speaker!r}: the discussion was started with {sorted(self._session)}")
-        stats = self._session[speaker]
+        stats = speaker_stats(self._session, speaker)
         for step in values:  # every sample counts, as the statistics are pooled over steps
             stats.update(step)
         z = stats.zscore(values).astype(np.float32)
@@ -113,13 +109,8 @@ class SequenceModerator:
         else:
             probabilities = self._onnx.run(["probabilities"], {"Z": z[None]})[0][0]
         by_class = dict(zip(self.classes, map(float, probabilities)))
-        chosen = self._choose(by_class)
+        chosen = choose(by_class, self.threshold)
         return Decision(chosen, by_class, rule_decision(self._rule, **rule_inputs), chosen != NOT_APPROPRIATE)
-
-    def _choose(self, probabilities: dict[str, float]) -> str:
-        if self.threshold is None or len(self.classes) != 2:
-            return max(probabilities, key=probabilities.get)
-        return APPROPRIATE_OR_NEEDED if probabilities[APPROPRIATE_OR_NEEDED] >= self.threshold else NOT_APPROPRIATE
 
     def _read(self, utterance) -> tuple[np.ndarray, str, dict]:
         if isinstance(utterance, pd.Series):
