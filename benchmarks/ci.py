@@ -2,6 +2,7 @@
 ``../shared`` beside it, as CI lays it out.
 
     python benchmarks/ci.py        # writes benchmarks/results/ci.json
+    python benchmarks/ci.py --keep-results /tmp/quick-results   # and keeps what the quick book recorded
 
 Records the wall time and exit code of the whole run and of its phases (the lines
 ``.ci/run`` prints between them are matched: install and quick book, tests), with the
@@ -26,6 +27,12 @@ ROOT = HERE.parent
 
 
 def main() -> int:
+    import argparse
+    import shutil
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--keep-results", help="copy the numbers the quick book recorded (results/) to this folder")
+    args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
     from topicutils.profiling import git_commit
 
@@ -45,6 +52,8 @@ def main() -> int:
                 marks["tests started"] = round(time.perf_counter() - start, 1)
         code = process.wait()
         seconds = round(time.perf_counter() - start, 1)
+        if args.keep_results and (parent / "main" / "results").is_dir():
+            shutil.copytree(parent / "main" / "results", args.keep_results, dirs_exist_ok=True)
     phases = {"set-up and quick book": marks.get("tests started"),
               "tests": round(seconds - marks["tests started"], 1) if "tests started" in marks else None}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
