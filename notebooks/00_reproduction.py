@@ -18,7 +18,7 @@ from topicutils import results
 from topicutils.cache import module_fingerprints
 from topicutils.plots import plot_reproduction
 from topicutils.reproduction import (FULL_RECORD, SESSIONWISE_RECORD, by_table, compare, headline, largest_differences,
-                                     load_record, provenance)
+                                     load_record, provenance, sessionwise_recap)
 
 # %% tags=["parameters"]
 QUICK: bool = False  # unused: the page reads a full run's record in every variant
@@ -58,11 +58,12 @@ summary.round(3)
 # For each task (all sessions and features): the paper's best model on its test and
 # holdout sets, our score for that same model, and our best; then our best model when
 # every session is held out in turn and scored on its natural mix of classes (chapter 09,
-# from the record of its own full run), with its 95 % interval over sessions. The paper
-# has no such column: its evaluation is the first two rows.
+# from the record of its own full run, `benchmarks/results/sessionwise-full.json`), with
+# its 95 % interval over sessions. The paper has no such column: its evaluation is the
+# first two rows.
 
 # %%
-sessionwise = load_record(SESSIONWISE or SESSIONWISE_RECORD)
+sessionwise = load_record(SESSIONWISE or SESSIONWISE_RECORD) if SESSIONWISE or SESSIONWISE_RECORD.is_file() else None
 best = headline(comparison, sessionwise)
 best.round(3)
 
@@ -75,8 +76,8 @@ largest_differences(comparison, 12).round(3)
 # %%
 test, holdout = (comparison[comparison["set"] == s] for s in ("test", "holdout"))
 results.record("00_reproduction", comparison=comparison, by_table=summary, provenance=made, headline=best)
-unseen = best[best["evaluation"] == "unseen sessions"].set_index("task")
 paper_holdout = best[best["evaluation"] == "paper's holdout"].set_index("task")
+unseen = sessionwise_recap(best, sessionwise)
 changed = "unknown (the record names no modules)" if made["changed"] is None else ", ".join(made["changed"]) or "none"
 results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], minutes=made["minutes"], changed=changed,
              seeds=made["seeds"] or 0, cells=len(comparison), have=int(comparison["ours"].notna().sum()),
@@ -84,10 +85,7 @@ results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], mi
              test_within=float(test["within_spread"].mean()), holdout_within=float(holdout["within_spread"].mean()),
              test_difference=float(test["difference"].mean()), holdout_difference=float(holdout["difference"].mean()),
              test_abs=float(test["difference"].abs().mean()), holdout_abs=float(holdout["difference"].abs().mean()),
-             unseen_commit=sessionwise["commit"][:7], unseen_step1_model=unseen.loc["step1", "our_best_model"],
-             unseen_step1=unseen.loc["step1", "our_best"], unseen_three=unseen.loc["three_class", "our_best"],
-             unseen_three_model=unseen.loc["three_class", "our_best_model"],
-             paper_step1_holdout=paper_holdout.loc["step1", "paper"],
+             **unseen, paper_step1_holdout=paper_holdout.loc["step1", "paper"],
              paper_step1_model=paper_holdout.loc["step1", "paper_model"]);
 
 # %% [markdown]
@@ -101,11 +99,8 @@ results.glue("00_reproduction", commit=made["commit"][:7], date=made["date"], mi
 #   {glue:text}`test_abs:.3f`), {glue:text}`test_within:.0%` within spread. Holdout
 #   sessions: {glue:text}`holdout_difference:+.3f` (absolute {glue:text}`holdout_abs:.3f`),
 #   {glue:text}`holdout_within:.0%` within spread.
-# - On unseen sessions (chapter 09's full run at {glue:text}`unseen_commit`), our best
-#   step-1 model is {glue:text}`unseen_step1_model` at {glue:text}`unseen_step1:.2f`, and our
-#   best three-class model {glue:text}`unseen_three_model` at {glue:text}`unseen_three:.2f`;
-#   the paper's best step 1 on its balanced holdout is {glue:text}`paper_step1_model` at
-#   {glue:text}`paper_step1_holdout:.2f`.
+# - On unseen sessions: {glue:text}`unseen_text`. The paper's best step 1 on its balanced
+#   holdout is {glue:text}`paper_step1_model` at {glue:text}`paper_step1_holdout:.2f`.
 # - Where the differences come from, chapter by chapter: the holdout is one session per
 #   seed balanced to its smallest class, so its mean rests on five groups (the models
 #   chapter lists them) and on how a new group's participants are z-scored (shown both

@@ -82,3 +82,9 @@ def test_the_headline_names_the_papers_best_ours_and_the_best_on_unseen_sessions
     assert table.loc["paper's test", ["paper_model", "ours_same_model", "our_best_model"]].tolist() == ["RF", 0.72, "DT"]
     assert table.loc["paper's holdout", "our_best"] == 0.70
     assert table.loc["unseen sessions", ["our_best_model", "our_best", "ci_low"]].tolist() == ["HGB", 0.71, 0.66]
+
+
+def test_without_a_session_wise_record_the_front_page_says_so():
+    from topicutils.reproduction import sessionwise_recap
+
+    assert "no session-wise run is recorded yet" in sessionwise_recap(pd.DataFrame(), None)["unseen_text"]

@@ -138,3 +138,17 @@ def headline(comparison: pd.DataFrame, sessionwise: dict | None = None) -> pd.Da
                 rows.append(dict(task=task_name, evaluation="unseen sessions", our_best_model=best["model"],
                                  our_best=best["mean"], ci_low=best["ci_low"], ci_high=best["ci_high"]))
     return pd.DataFrame(rows)
+
+
+def sessionwise_recap(best: pd.DataFrame, sessionwise: dict | None) -> dict:
+    """The front page's sentence on unseen sessions (``unseen_text``), from a
+    :func:`headline` table and the session-wise record it read (None: none committed)."""
+    if sessionwise is None:
+        return {"unseen_text": "no session-wise run is recorded yet (benchmarks/results/sessionwise-full.json)"}
+    unseen = best[best["evaluation"] == "unseen sessions"].set_index("task")
+    text = (f"in chapter 09's full run at {sessionwise.get('commit', '?')[:7]}, our best step-1 model is "
+            f"{unseen.loc['step1', 'our_best_model']} at {unseen.loc['step1', 'our_best']:.2f} "
+            f"({unseen.loc['step1', 'ci_low']:.2f}–{unseen.loc['step1', 'ci_high']:.2f}), and our best "
+            f"three-class model {unseen.loc['three_class', 'our_best_model']} at {unseen.loc['three_class', 'our_best']:.2f}")
+    return {"unseen_text": text, "unseen_step1": float(unseen.loc["step1", "our_best"]),
+            "unseen_three": float(unseen.loc["three_class", "our_best"])}
