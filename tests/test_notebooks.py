@@ -160,7 +160,8 @@ def check_00_reproduction(recorded, data_dir):
     assert set(zip(headline["task"], headline["evaluation"])) == {
         (t, e) for t in ("three_class", "step1", "step2") for e in evaluations}
     unseen = headline[headline["evaluation"] == "unseen sessions"]
-    assert ((unseen["ci_low"] <= unseen["our_best"]) & (unseen["our_best"] <= unseen["ci_high"])).all()
+    if len(unseen):  # the interval holds its mean
+        assert ((unseen["ci_low"] <= unseen["our_best"]) & (unseen["our_best"] <= unseen["ci_high"])).all()
 
 
 def check_09_generalization(recorded, data_dir):
