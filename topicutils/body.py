@@ -157,10 +157,10 @@ def _role_values(signals: pd.DataFrame, speaker: int, start: float, stop: float)
     part = signals[(signals["time"] > start) & (signals["time"] <= stop)]
     out = {}
     for role, who in (("speaker", part["participant"] == speaker), ("listeners", part["participant"] != speaker)):
-        mine = part[who]
+        people = [p for _, p in part[who].groupby("participant")]  # grouped once per window and role
         for grad in (False, True):
             for signal in SIGNALS:
-                per_person = [_window_value(p, signal, grad) for _, p in mine.groupby("participant")]
+                per_person = [_window_value(p, signal, grad) for p in people]
                 value = float(np.nanmean(per_person)) if per_person and not np.all(np.isnan(per_person)) else np.nan
                 out[f"kinect_{signal}{'_grad' if grad else ''}_{role}"] = value
     return out
