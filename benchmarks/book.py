@@ -4,6 +4,7 @@ work per kind (grid searches per model, selections, SHAP, …), with the git com
     python benchmarks/book.py --quick          # the quick variant CI builds
     python benchmarks/book.py                  # the full protocol (5 seeds, full grids)
     python benchmarks/book.py --only 01_data 02_features --name try
+    python benchmarks/book.py --only 09_generalization --cache ~/cache09   # reuse a kept cache
 
 Each notebook is executed with papermill as ``make book`` does, into ``book/notebooks/``,
 with an empty experiment cache shared by the chapters (as in a fresh build) and
@@ -11,7 +12,10 @@ with an empty experiment cache shared by the chapters (as in a fresh build) and
 are collected. ``--render`` also times the Jupyter Book build of the executed notebooks.
 Writes ``benchmarks/results/book-<quick|full>.json`` (or ``--name``): the timings and the
 run's record, every number each chapter recorded (its tables with mean, std, count and
-per seed), with the commit and the fingerprint of the computing modules.
+per seed), with the commit and the fingerprint of the computing modules. ``--cache DIR``
+runs on a cache that is kept (and may hold cells of an earlier run at the same code
+fingerprint, which are read back, not recomputed): the record is then as honest, the
+timings are not those of a cold build, and the report says which cache it used.
 """
 
 from __future__ import annotations
@@ -32,11 +36,12 @@ RESULTS = HERE / "results"
 GLANCE = "00_reproduction"
 
 
-def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None) -> dict:
+def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
+                 cache: Path | None = None) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``
     after every chapter (``"complete": false`` until every computing chapter has run), so a
     stopped profile keeps what it measured. The front page, which reads a run's record,
-    runs last, on this run's."""
+    runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
@@ -46,7 +51,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(),
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                  python=platform.python_version(), complete=False, chapters={})
+                  python=platform.python_version(), complete=False, chapters={},
+                  cache="empty" if cache is None else f"kept: {cache}")
 
     def save(spans_file: Path) -> None:
         # the numbers every finished chapter recorded (topicutils.results): the run's record
@@ -59,7 +65,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
         spans = scratch / "profile.jsonl"
-        os.environ.update(TOPICUTILS_CACHE=str(scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
+        os.environ.update(TOPICUTILS_CACHE=str(cache or scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(spans)})
         glance = [s for s in sources if s.stem == GLANCE]  # it reads the record: it runs last, on this run's
         for source in [s for s in sources if s.stem != GLANCE] + glance:
@@ -88,11 +94,12 @@ def main() -> None:
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--only", nargs="*", help="notebook stems to run (default: all)")
     parser.add_argument("--render", action="store_true", help="also time the HTML build")
+    parser.add_argument("--cache", type=Path, help="a cache folder to keep and reuse (default: an empty one)")
     parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
     args = parser.parse_args()
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
-    report = profile_book(args.quick, args.n_jobs, path, args.only, args.render)
+    report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, cache=args.cache)
     print(f"total {report['total_seconds']} s; written {path}")
 
 

@@ -23,16 +23,25 @@
 # first: gradient-boosted trees (HGB), a regularised logistic regression (LR), the random
 # forest with class weights instead of the paper's resampling (RF-cw), and blends of the
 # GRU on the 4 Hz sequences with a model of the aggregated features (the mean of their
-# probabilities, e.g. RF+GRU). The GRU searches a lighter grid here than in the paper's
-# chapters (hidden sizes 16 and 32 at batch size 32), since it is fitted 26 times per task.
+# probabilities, e.g. RF+GRU). The recurrent networks (GRU, LSTM) search a lighter grid
+# here than in the paper's chapters (hidden sizes 16 and 32 at batch size 32), since each
+# is fitted 26 times per task. Past leave-one-session-out, the chapter deals the sessions
+# into folds at random (a repeated grouped K-fold), asks whether the probabilities mean
+# what they say (calibration), and sets the paper's CV score, computed the paper's way,
+# beside both.
 
 # %%
 from topicutils import results
 from topicutils.describe import session_summary
-from topicutils.generalization import RHO, STUDY_TASKS, by_group_size, held_out, protocol_comparison, run_study, session_runner
+import pandas as pd
+
+from topicutils.calibration import calibrate, calibration_scores, reliability_table
+from topicutils.generalization import (RHO, STUDY_TASKS, by_group_size, held_out, kfold_runners, protocol_comparison,
+                                       repeated_summary, run_repeated, run_study, session_runner)
 from topicutils.operating import cost_sweep, operating_points, pooled_points, precision_recall_table
-from topicutils.plots import plot_precision_recall, plot_session_heatmap, plot_session_intervals
-from topicutils.sessionwise import paired_comparison, pooled_scores, summarise
+from topicutils.plots import (plot_precision_recall, plot_protocol_scores, plot_reliability, plot_session_heatmap,
+                              plot_session_intervals)
+from topicutils.sessionwise import paired_comparison, pooled_scores, session_scores, summarise
 from topicutils.tables import value
 
 # %% tags=["parameters"]
@@ -40,18 +49,24 @@ QUICK: bool = False  # quick grids, two held-out sessions (one per group size) a
 SEED: int = 0  # first seed of the paper's protocol, for the side-by-side comparison
 N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
 VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
-MODELS: str = "DT RF SVM MLP GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw HGB LR)
+MODELS: str = "DT RF SVM MLP LSTM GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw HGB LR)
 COST_UNTIMELY: float = 2.0  # cost of an untimely change, in missed changes (the operating point)
 BLENDS: str = "RF+GRU HGB+GRU"  # blends of models (mean probabilities; QUICK: RF+LR)
-GRU_HIDDEN: str = "16 32"  # the GRU's hidden sizes searched here (a lighter grid: 26 splits, 3 tasks)
-GRU_BATCH: int = 32  # and its one batch size
+RNN_HIDDEN: str = "16 32"  # the GRU's and LSTM's hidden sizes searched here (a lighter grid: 26 splits, 3 tasks)
+RNN_BATCH: int = 32  # and their one batch size
+KFOLD_SPLITS: int = 5  # folds of the repeated grouped K-fold
+KFOLD_REPEATS: int = 2  # and its repeats (QUICK: one repeat, its first two folds)
+CALIBRATION: str = "sigmoid"  # the calibration map: "sigmoid" (Platt's) or "isotonic"
 
 # %%
 results.reset("09_generalization")
 models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
 blends = [tuple(b.split("+")) for b in ("RF+LR" if QUICK else BLENDS).split()]
-grids = {"GRU": {"hidden_size": [int(h) for h in GRU_HIDDEN.split()], "batch_size": [GRU_BATCH]}}
-runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids=grids)
+light = {"hidden_size": [int(h) for h in RNN_HIDDEN.split()], "batch_size": [RNN_BATCH]}
+runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"GRU": light})
+# The LSTM has a runner of its own with the same light grid: a runner's grids are part of
+# every cell's cache key, so naming the LSTM in the first one's would refit every model.
+own = {"LSTM": session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"LSTM": light})} if "LSTM" in models else {}
 splits = held_out(runner, per_size=1 if QUICK else None)
 sessions = session_summary(runner.utterances)
 f"{len(splits)} held-out sessions, models {', '.join(models)}"
@@ -62,7 +77,7 @@ f"{len(splits)} held-out sessions, models {', '.join(models)}"
 # decision as well), and the speech-and-pause rule on step 1.
 
 # %%
-study = run_study(runner, models, splits, tasks=STUDY_TASKS, blends=blends)
+study = run_study(runner, models, splits, tasks=STUDY_TASKS, blends=blends, runners=own)
 summary = summarise(study.scores)
 learned = summary[~summary["model"].isin(["SPB", "majority", "stratified"])]
 best = {t: learned[learned["task"] == t].sort_values("mean").iloc[-1] for t in ("step1", "three_class")}
@@ -115,14 +130,39 @@ sizes = by_group_size(study.scores, sessions)
 sizes[sizes["task"].isin(["step1", "three_class"])].round(3)
 
 # %% [markdown]
+# ## A repeated grouped K-fold
+# Leave-one-session-out scores one group at a time, and a session of few changes gives a
+# noisy F1. Here the sessions are dealt at random into {glue:text}`kfold_splits` folds
+# (scikit-learn's `GroupKFold`, shuffled), {glue:text}`kfold_repeats` times over; each
+# fold's sessions are held out together and scored on their rows pooled, with the same
+# tuning grouped by session inside the training folds. The dots are the means over every
+# fold of every repeat, the bars the spread of the repeats' means.
+
+# %%
+kfold = kfold_runners(VARIANT, n_splits=KFOLD_SPLITS, repeats=1 if QUICK else KFOLD_REPEATS, quick=QUICK,
+                      n_jobs=N_JOBS, grids={"GRU": light, "LSTM": light})
+kfold_scores = run_repeated(kfold, models, blends=blends, splits=[0, 1] if QUICK else None)
+repeated = repeated_summary(kfold_scores).rename(columns={"std over repeats": "std"})
+side_by_side = pd.concat([summary[summary["model"].isin(set(repeated["model"]))].assign(protocol="one session out"),
+                          repeated.assign(protocol=f"grouped {KFOLD_SPLITS}-fold")], ignore_index=True)
+kfold_best = repeated[repeated["task"] == "step1"].sort_values("mean").iloc[-1]
+plot_protocol_scores(side_by_side);
+
+# %% [markdown]
 # ## The paper's protocol beside this one
 # The same models under the paper's split (its test and balanced holdout, five seeds)
 # and here, with the CV score each protocol tuned on: how much does the paper's protocol
-# flatter a model that has to work on a new group?
+# flatter a model that has to work on a new group? The paper's CV score is shown twice:
+# as the book computes it (each fold's training part resampled, the validation part left
+# as it is) and as the paper did (the training rows resampled first, then cut into
+# folds, so copies of an oversampled utterance sit on both sides).
 
 # %%
 protocols = protocol_comparison(study, models=[m for m in ("DT", "RF", "SVM") if m in models] or ["RF"],
                                 quick=QUICK, seed=SEED, n_jobs=N_JOBS)
+plot_protocol_scores(protocols);
+
+# %%
 protocols.round(3)
 
 # %% [markdown]
@@ -150,12 +190,60 @@ plot_precision_recall(precision_recall_table(study.predictions), operating,
 # %%
 operating.set_index(["model", "point"]).round(3)
 
+# %% [markdown]
+# ## Are the probabilities what they say?
+# The paper's models learn on resampled classes, not on a group's natural mix, so their
+# probability of change need not match how often a change is due. Each held-out session's scores are mapped by
+# a calibration ({glue:text}`calibration` here) fitted on its training sessions'
+# out-of-fold scores, never on the session itself. The curves show the observed share of
+# change per bin of the predicted probability (the diagonal is a calibrated model), before
+# and after, for the best step-1 model and the random forest:
+
+# %%
+calibrated = calibrate(study.predictions, study.oof, CALIBRATION)
+both = pd.concat([study.predictions, calibrated], ignore_index=True)
+shown = {best["step1"]["model"], "RF"}
+shown |= {f"{m} ({CALIBRATION})" for m in shown}
+plot_reliability(reliability_table(both[both["model"].isin(shown)]));
+
+# %% [markdown]
+# Brier score, log loss and expected calibration error (lower is better) over every
+# held-out row, and the mean predicted probability of change against the observed share:
+
+# %%
+calibration = calibration_scores(both)
+calibration.set_index("model").sort_values("brier").round(3)
+
+# %% [markdown]
+# Calibration moves the probabilities, so deciding at one half of a calibrated score is
+# a different decision; its macro F1 over sessions (step 1), beside the same model's
+# uncalibrated one:
+
+# %%
+calibrated_summary = summarise(session_scores(calibrated))
+calibrated_summary.assign(uncalibrated=[value(summary, model=m.rsplit(" (", 1)[0], task="step1")
+                                        for m in calibrated_summary["model"]]).round(3)
+
 # %%
 chosen = operating[operating["point"] == "chosen"].set_index("model")
+cal = calibration.set_index("model")
+cal_best = f"{best['step1']['model']} ({CALIBRATION})"
+rf_cv = protocols.set_index(["model", "task", "protocol"])
 wins = paired.set_index("model")
 results.record("09_generalization", summary=summary, pooled=pooled, paired=paired, sizes=sizes,
-               protocols=protocols, operating=operating, sweep=sweep, sessions=len(splits))
+               protocols=protocols, operating=operating, sweep=sweep, sessions=len(splits), kfold=repeated,
+               calibration=calibration, calibrated=calibrated_summary)
 results.glue("09_generalization", sessions=len(splits), cost_untimely=COST_UNTIMELY,
+             kfold_splits=KFOLD_SPLITS, kfold_repeats=len(kfold), kfold_folds=int(kfold_best["folds"]),
+             kfold_best=kfold_best["model"], kfold_best_f1=kfold_best["mean"],
+             kfold_rf=value(repeated, model="RF", task="step1"),
+             calibration=CALIBRATION, brier_before=cal.loc[best["step1"]["model"], "brier"],
+             brier_after=cal.loc[cal_best, "brier"], ece_before=cal.loc[best["step1"]["model"], "ece"],
+             ece_after=cal.loc[cal_best, "ece"], predicted_before=cal.loc[best["step1"]["model"], "mean_predicted"],
+             observed_change=cal.loc[best["step1"]["model"], "observed"],
+             calibrated_f1=value(calibrated_summary, model=cal_best, task="step1"),
+             paper_cv_rf=rf_cv.loc[("RF", "step1", "paper CV"), "mean"],
+             leaky_cv_rf=rf_cv.loc[("RF", "step1", "paper CV, resampled before folds"), "mean"],
              best_step1=best["step1"]["model"], best_step1_f1=best["step1"]["mean"],
              best_step1_low=best["step1"]["ci_low"], best_step1_high=best["step1"]["ci_high"],
              best_three=best["three_class"]["model"], best_three_f1=best["three_class"]["mean"],
@@ -198,4 +286,18 @@ results.glue("09_generalization", sessions=len(splits), cost_untimely=COST_UNTIM
 #   appropriate* have a Spearman correlation of {glue:text}`best_rho:.2f`.
 # - The paper's protocol scores the random forest's step 1 at
 #   {glue:text}`paper_holdout_rf:.2f` on its balanced holdout, against
-#   {glue:text}`sessionwise_rf:.2f` here on unseen sessions' natural mix.
+#   {glue:text}`sessionwise_rf:.2f` here on unseen sessions' natural mix. Its CV score is
+#   {glue:text}`paper_cv_rf:.2f` resampled inside the folds and
+#   {glue:text}`leaky_cv_rf:.2f` resampled before them, as the paper did.
+# - On the grouped {glue:text}`kfold_splits`-fold ({glue:text}`kfold_folds` folds in
+#   all), the best step-1 model is {glue:text}`kfold_best` at
+#   {glue:text}`kfold_best_f1:.2f` (the random forest {glue:text}`kfold_rf:.2f`); a fold
+#   pools several sessions, so its F1 is not the mean of one-session F1s above.
+# - {glue:text}`best_step1`'s probability of change averages
+#   {glue:text}`predicted_before:.2f` on the held-out rows, where
+#   {glue:text}`observed_change:.2f` of them are changes. The {glue:text}`calibration`
+#   calibration takes its Brier score from {glue:text}`brier_before:.3f` to
+#   {glue:text}`brier_after:.3f` (expected calibration error {glue:text}`ece_before:.3f`
+#   to {glue:text}`ece_after:.3f`); deciding at one half of the calibrated score gives a
+#   macro F1 of {glue:text}`calibrated_f1:.2f`, against {glue:text}`best_step1_f1:.2f`
+#   uncalibrated.

@@ -11,7 +11,8 @@ from sklearn.model_selection import LeaveOneGroupOut
 
 from topicutils import search, selection
 from topicutils.experiments import TWO_STEP, ExperimentRunner, grid
-from topicutils.generalization import blend, decisions, held_out, prediction_table, scores_of
+from topicutils.generalization import (blend, decisions, held_out, kfold_splitters, prediction_table, repeated_summary,
+                                       resampled_before_folds_cv, run_study, scores_of)
 from topicutils.operating import change_precision, cost_threshold, operating_points
 from topicutils.sessionwise import pooled_scores, row_metrics, session_scores
 from topicutils.splits import SessionSplit
@@ -170,3 +171,52 @@ def test_pooled_scores_weigh_rows_and_session_scores_weigh_sessions():
     per_session = session_scores(frame).set_index("holdout_session")["f1_macro"]
     assert per_session["a"] == 0.5 and per_session["b"] == 0.0  # "a" has only one class (its F1 of 1 over two)
     assert pooled_scores(frame)["f1_macro"].iloc[0] == pytest.approx((18 / 19 + 0) / 2)
+
+
+
+def test_kfold_splitters_hold_every_session_out_once_per_repeat_and_repeats_differ():
+    table = synthetic_utterances(n_sessions=6)
+    folds = []
+    for splitter in kfold_splitters(n_splits=3, repeats=2):
+        runner = ExperimentRunner(table, SessionSplit(splitter), quick=True, n_select=1, inner="session", n_jobs=1)
+        sessions = runner.rows("all")["session"].to_numpy()
+        held = []
+        for split in runner.splits("all"):
+            out = set(sessions[split.evaluate["holdout"]])
+            assert len(out) == 2 and not out & set(sessions[split.train])
+            held += sorted(out)
+        assert sorted(held) == sorted(set(sessions))
+        folds.append(sorted(s.info["holdout_session"] for s in runner.splits("all")))
+    assert folds[0] != folds[1]
+    with pytest.raises(ValueError, match="at least one repeat"):
+        kfold_splitters(repeats=0)
+
+
+def test_repeated_summary_on_a_constructed_case():
+    scores = pd.DataFrame(dict(task="step1", model="RF", repeat=[0, 0, 1, 1], f1_macro=[0.6, 0.8, 0.5, 0.7]))
+    row = repeated_summary(scores).iloc[0]
+    assert row["mean"] == pytest.approx(0.65) and row["folds"] == 4
+    assert row["std over repeats"] == pytest.approx(np.std([0.7, 0.6], ddof=1))
+
+
+def test_a_study_refuses_a_runner_that_holds_out_other_sessions():
+    table = synthetic_utterances(n_sessions=4)
+    runner = _runner(table)
+    other = ExperimentRunner(table, SessionSplit(kfold_splitters(n_splits=2, repeats=1)[0]), quick=True, n_select=1,
+                             inner="session", keep_predictions=True, n_jobs=1)
+    with pytest.raises(ValueError, match="does not hold out the same sessions"):
+        run_study(runner, ["DT", "LR"], [0], tasks=("step1",), runners={"LR": other})
+
+
+def test_resampling_before_the_folds_flatters_the_cv_on_shuffled_labels():
+    table = synthetic_utterances(n_sessions=6, per_session=80, signal=3.0)
+    shuffled = table.assign(label=table["label"].sample(frac=1, random_state=2).to_numpy())
+    runner = _runner(shuffled, inner="stratified", cv=5)
+    cells = grid(["all"], ["RF"], [0, 1], tasks=("step1",))
+    results = runner.run(cells, progress=False)
+    leaky = [resampled_before_folds_cv(runner, cell, "step1") for cell in cells]
+    honest = results.groupby("split")["cv_f1"].first().to_numpy()
+    assert np.all(honest < 0.58)  # chance, resampled inside the folds
+    assert np.all(np.asarray(leaky) > honest + 0.05)  # the duplicates on both sides of a fold
+    with pytest.raises(ValueError, match="resampled models"):
+        resampled_before_folds_cv(runner, grid(["all"], ["LR"], [0], tasks=("step1",))[0], "step1")

@@ -184,6 +184,13 @@ def check_09_generalization(recorded, data_dir):
         assert operating.loc[(model, "chosen"), "untimely"] <= operating.loc[(model, "one half"), "untimely"]
     for _, part in _records(recorded, "sweep").groupby("model"):  # dearer untimely changes, fewer of them
         assert part.sort_values("cost")["untimely"].is_monotonic_decreasing
+    assert protocols[("RF", "step1", "paper CV, resampled before folds")] > protocols[("RF", "step1", "paper CV")]
+    kfold = _records(recorded, "kfold").set_index(["task", "model"])
+    assert set(kfold.index.get_level_values("model")) == set(learned + ["SPB"]) and set(kfold["folds"]) == {2}
+    assert kfold.loc[("step1", "RF"), "mean"] > kfold.loc[("step1", "SPB"), "mean"]  # grouped folds too
+    calibration = _records(recorded, "calibration").set_index("model")
+    for model in learned:  # mapped on the training sessions' out-of-fold scores, nearer the truth on new ones
+        assert calibration.loc[f"{model} (sigmoid)", "ece"] < calibration.loc[model, "ece"]
 
 
 def check_10_moderator(recorded, data_dir):

@@ -23,7 +23,7 @@ COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "feature
                      "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
 #: Modules whose code decides a chapter's numbers: the computing modules and those that
 #: score the runner's kept predictions (a run's record names each one's fingerprint).
-RECORDED_MODULES = COMPUTING_MODULES + ("generalization", "operating", "sessionwise")
+RECORDED_MODULES = COMPUTING_MODULES + ("calibration", "generalization", "operating", "sessionwise")
 
 
 def atomic_write(path: Path, write: Callable[[Path], None], suffix: str = "") -> None:

@@ -21,10 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
-from sklearn.model_selection import LeaveOneGroupOut
+from imblearn.pipeline import Pipeline
+from sklearn.base import clone
+from sklearn.model_selection import GroupKFold, LeaveOneGroupOut, StratifiedKFold, cross_val_score
 
 from topicutils.dataset import load_utterances
 from topicutils.experiments import TWO_STEP, VARIANTS, Cell, ExperimentRunner, grid, paper_runner
+from topicutils.models import model as model_spec
 from topicutils.sessionwise import chance_scores, session_scores
 from topicutils.splits import SessionSplit
 from topicutils.tasks import task
@@ -34,17 +37,35 @@ PREFIX = "p["
 
 
 def session_runner(variant: str = "public", *, quick: bool = False, n_jobs: int | None = None, data_dir=None,
-                   **settings) -> ExperimentRunner:
+                   splitter=None, **settings) -> ExperimentRunner:
     """The runner of the session-wise study on a data variant (``public``: all 26
-    sessions; ``paper``: the paper's 25): leave-one-session-out, inner CV grouped by
-    session, predictions kept, and a selection of one feature per split and task (the
-    balancing reads only the first; no feature heuristic is run here)."""
+    sessions; ``paper``: the paper's 25): leave-one-session-out (or another group
+    ``splitter`` of scikit-learn's over sessions), inner CV grouped by session,
+    predictions kept, and a selection of one feature per split and task (the balancing
+    reads only the first; no feature heuristic is run here)."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     settings.setdefault("n_select", 1)
-    return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), SessionSplit(LeaveOneGroupOut()),
+    return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), SessionSplit(splitter or LeaveOneGroupOut()),
                             quick=quick, inner="session", keep_predictions=True, n_jobs=n_jobs, data_dir=data_dir,
                             **settings)
+
+
+def kfold_splitters(n_splits: int = 5, repeats: int = 2) -> list[GroupKFold]:
+    """The splitters of a repeated grouped K-fold over sessions, one per repeat ``r``:
+    :class:`sklearn.model_selection.GroupKFold` with ``n_splits`` folds, shuffled with seed
+    ``r``, so that each fold's sessions are held out together and the repeats deal them
+    differently. (scikit-learn has no repeated group splitter; its ``RepeatedKFold``
+    ignores groups.)"""
+    if repeats < 1:
+        raise ValueError("a repeated K-fold needs at least one repeat")
+    return [GroupKFold(n_splits, shuffle=True, random_state=r) for r in range(repeats)]
+
+
+def kfold_runners(variant: str = "public", *, n_splits: int = 5, repeats: int = 2, **settings) -> list[ExperimentRunner]:
+    """The runners of a repeated grouped K-fold (:func:`kfold_splitters`), one per repeat
+    (``settings``: those of :func:`session_runner`)."""
+    return [session_runner(variant, splitter=s, **settings) for s in kfold_splitters(n_splits, repeats)]
 
 
 def held_out(runner: ExperimentRunner, group: str = "all", per_size: int | None = None) -> list[int]:
@@ -147,19 +168,57 @@ def blend(table: pd.DataFrame, models, name: str | None = None) -> pd.DataFrame:
 
 
 def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule: str | None = "SPB",
-              group: str = "all", blends=()) -> Study:
+              group: str = "all", blends=(), runners: dict[str, ExperimentRunner] | None = None) -> Study:
     """Run every model on every held-out session of ``splits`` (and the robot's ``rule``
-    on step 1), add each blend (a tuple of models: :func:`blend`), and gather a :class:`Study`."""
-    cells = grid([group], list(models), splits, tasks=tuple(tasks))
-    if rule:
-        cells += grid([group], [rule], splits, tasks=("step1",))
-    members = runner.run(cells)
-    predictions, oof = prediction_table(runner, cells), prediction_table(runner, cells, oof=True)
+    on step 1), add each blend (a tuple of models: :func:`blend`), and gather a :class:`Study`.
+    ``runners`` names models run on a runner of their own (e.g. with a grid of their own),
+    on the same utterances and held-out sessions."""
+    runners = dict(runners or {})
+    own = {name: r for name, r in runners.items() if name in models}
+    for name, other in own.items():
+        if [s.info for s in other.splits(group)] != [s.info for s in runner.splits(group)] \
+                or not other.utterances.index.equals(runner.utterances.index):
+            raise ValueError(f"the runner given for {name} does not hold out the same sessions of the same utterances")
+    plan = [(runner, [m for m in models if m not in own])] + [(r, [m]) for m, r in own.items()]
+    members, predictions, oof = [], [], []
+    for i, (by, names) in enumerate(plan):
+        cells = grid([group], names, splits, tasks=tuple(tasks)) if names else []
+        if rule and i == 0:
+            cells += grid([group], [rule], splits, tasks=("step1",))
+        if cells:
+            members.append(by.run(cells))
+            predictions.append(prediction_table(by, cells))
+            oof.append(prediction_table(by, cells, oof=True))
+    members, predictions, oof = (pd.concat(parts, ignore_index=True) for parts in (members, predictions, oof))
     predictions = pd.concat([predictions] + [blend(predictions, b) for b in blends], ignore_index=True)
     oof = pd.concat([oof] + [blend(oof, b) for b in blends], ignore_index=True)
     chance = chance_table(runner, splits, [t for t in tasks if t != "step2"], group)
     scores = pd.concat([session_scores(predictions), chance], ignore_index=True)
     return Study(predictions, oof, scores, members)
+
+
+def run_repeated(runners: list[ExperimentRunner], models, tasks=STUDY_TASKS, rule: str | None = "SPB",
+                 blends=(), splits=None) -> pd.DataFrame:
+    """The study on each runner of :func:`kfold_runners`: per repeat, task, model and fold,
+    the metrics of :func:`topicutils.sessionwise.row_metrics` on the fold's held-out
+    sessions together (``holdout_session`` lists them). ``splits``: the fold indices to
+    run (default: all)."""
+    parts = []
+    for r, runner in enumerate(runners):
+        study = run_study(runner, models, runner.split_indices() if splits is None else splits, tasks, rule,
+                          blends=blends)
+        parts.append(study.scores[~study.scores["model"].isin(CHANCE)].assign(repeat=r))
+    return pd.concat(parts, ignore_index=True)
+
+
+def repeated_summary(scores: pd.DataFrame, metric: str = "f1_macro") -> pd.DataFrame:
+    """Per task and model of :func:`run_repeated`: the mean ``metric`` over folds and
+    repeats, the std over repeats of each repeat's mean (how much the draw of the folds
+    moves it), and the number of folds."""
+    per_repeat = scores.groupby(["task", "model", "repeat"], sort=False)[metric].mean()
+    out = per_repeat.groupby(["task", "model"], sort=False).agg(["mean", "std"])
+    out["folds"] = scores.groupby(["task", "model"], sort=False)[metric].size()
+    return out.rename(columns={"std": "std over repeats"}).reset_index()
 
 
 def chance_table(runner: ExperimentRunner, splits, tasks, group: str = "all") -> pd.DataFrame:
@@ -198,12 +257,33 @@ def by_group_size(scores: pd.DataFrame, sessions: pd.DataFrame, metric: str = "f
 RHO = "Spearman ρ with share not appropriate"
 
 
+def resampled_before_folds_cv(runner: ExperimentRunner, cell: Cell, task_name: str, n_splits: int = 5) -> float:
+    """The CV macro F1 of a cell's chosen setting when the training rows are scaled and
+    resampled *before* they are cut into folds, as the paper did (Sec. V-B): copies of an
+    oversampled utterance then sit in training and validation folds alike. The runner's own
+    CV score (``cv_f1``) resamples inside each fold's training part instead."""
+    spec = model_spec(cell.model)
+    if spec.kind != "learned" or spec.stacked or not spec.balance or spec.inputs != "aggregated":
+        raise ValueError(f"{cell.model}: resampling before the folds is the paper's CV of its resampled models "
+                         "on the aggregated features")
+    columns = runner.cell_columns(cell, task_name, spec.inputs)
+    view, X, y = runner.task_data(cell.group, cell.split, task_name, columns)
+    pipe = runner.pipeline(spec, columns, runner.balance_feature(cell, task_name), view.seed,
+                           runner.scaling(cell.group, cell.split, task_name, X))
+    pipe.set_params(**runner.fitted(cell, task_name).params)
+    X_balanced, y_balanced = Pipeline(pipe.steps[:-1]).fit_resample(X.iloc[view.train], y.iloc[view.train].astype(str))
+    folds = StratifiedKFold(n_splits, shuffle=True, random_state=view.seed)
+    return float(cross_val_score(clone(pipe.steps[-1][1]), X_balanced, y_balanced, cv=folds, scoring="f1_macro").mean())
+
+
 def protocol_comparison(study: Study, models, *, quick: bool = False, seed: int = 0, n_jobs: int | None = None,
                         variant: str = "paper", tasks=("three_class", "step1")) -> pd.DataFrame:
     """The same models under the paper's protocol (its test and balanced holdout sets and
-    its CV score, over its seeds: :func:`topicutils.experiments.paper_runner`) and on
-    unseen sessions (the study's mean over sessions, and its grouped CV score): one row
-    per model, task and protocol, with the mean, its std and how many seeds or sessions."""
+    its CV score, over its seeds: :func:`topicutils.experiments.paper_runner`; the CV
+    score also as the paper computed it, resampled before the folds:
+    :func:`resampled_before_folds_cv`) and on unseen sessions (the study's mean over
+    sessions, and its grouped CV score): one row per model, task and protocol, with the
+    mean, its std and how many seeds or sessions."""
     runner = paper_runner(variant, quick=quick, seed=seed, n_jobs=n_jobs)
     paper = runner.run(grid(["all"], list(models), runner.split_indices(), tasks=tuple(tasks)), progress=False)
     rows = []
@@ -217,6 +297,9 @@ def protocol_comparison(study: Study, models, *, quick: bool = False, seed: int 
         for set_name in ("test", "holdout"):
             add(model, task_name, f"paper {set_name}", part[part["set"] == set_name].groupby("seed")["f1_macro"].mean())
         add(model, task_name, "paper CV", part.groupby("seed")["cv_f1"].first())
+        cells = {c.split: c for c in grid(["all"], [model], runner.split_indices(), tasks=tuple(tasks))}
+        add(model, task_name, "paper CV, resampled before folds",
+            [resampled_before_folds_cv(runner, cells[s], task_name) for s in sorted(part["split"].unique())])
         scores = study.scores[(study.scores["model"] == model) & (study.scores["task"] == task_name)]
         add(model, task_name, "unseen sessions", scores["f1_macro"])
         members = study.members[(study.members["model"] == model) & (study.members["task"] == task_name)]

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import precision_recall_curve
 
+from topicutils.sessionwise import heldout_with_training
 from topicutils.tasks import APPROPRIATE_OR_NEEDED
 
 CHANGE = f"p[{APPROPRIATE_OR_NEEDED}]"
@@ -80,13 +81,7 @@ def operating_points(holdout: pd.DataFrame, oof: pd.DataFrame, cost_untimely: fl
     precision, recall and untimely share of change on the held-out rows (``holdout``)
     at that threshold and at one half."""
     rows = []
-    oof, holdout = oof[oof["task"] == "step1"], holdout[holdout["task"] == "step1"]
-    for (model, session), part in holdout.groupby(["model", "holdout_session"], sort=False):
-        train = oof[(oof["model"] == model) & (oof["holdout_session"] == session)]
-        if train.empty:
-            continue
-        if session in set(train["session"]):
-            raise ValueError(f"the out-of-fold rows for {model} include the held-out session {session}")
+    for model, session, part, train in heldout_with_training(holdout, oof, "step1"):
         threshold = cost_threshold(train["y"] == APPROPRIATE_OR_NEEDED, train[CHANGE], cost_untimely, cost_late)
         is_change = (part["y"] == APPROPRIATE_OR_NEEDED).to_numpy()
         for name, t in (("chosen", threshold), ("one half", 0.5)):

@@ -522,3 +522,46 @@ def plot_feature_ranges(published: pd.DataFrame, extracted: pd.DataFrame, column
         sns.despine(ax=ax, left=True)
     fig.tight_layout()
     return fig
+
+
+def plot_protocol_scores(scores: pd.DataFrame, hue: str = "protocol", tasks=("three_class", "step1")) -> plt.Figure:
+    """Per task, each model's mean macro F1 under each protocol (``scores``: model, task,
+    ``hue``, mean and, where there is one, std drawn as a bar), to read one protocol
+    against another model by model."""
+    tasks = [t for t in tasks if t in set(scores["task"])]
+    models = list(dict.fromkeys(scores["model"]))
+    levels = list(dict.fromkeys(scores[hue]))
+    palette = dict(zip(levels, sns.color_palette("colorblind", len(levels))))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.6 * len(tasks), 0.45 * len(models) * max(1, len(levels) / 2) + 1.8),
+                             sharey=True, squeeze=False)
+    for ax, task_name in zip(axes[0], tasks):
+        part = scores[scores["task"] == task_name]
+        for k, level in enumerate(levels):
+            mine = part[part[hue] == level].set_index("model").reindex(models)
+            y = np.arange(len(models)) + (k - (len(levels) - 1) / 2) * 0.8 / len(levels)
+            err = mine["std"].fillna(0).to_numpy() if "std" in mine else None
+            ax.errorbar(mine["mean"], y, xerr=err, fmt="o", color=palette[level], ms=5, capsize=2, lw=1, label=level)
+        ax.set_yticks(np.arange(len(models)), models)
+        ax.invert_yaxis()
+        ax.set(title=task_name, xlabel="macro F1")
+        sns.despine(ax=ax)
+    axes[0][-1].legend(frameon=False, fontsize=8, loc="center left", bbox_to_anchor=(1, 0.5))
+    fig.tight_layout()
+    return fig
+
+
+def plot_reliability(curves: pd.DataFrame, title: str = "step 1 on unseen sessions") -> plt.Figure:
+    """Reliability curves (``curves``: model, predicted, observed, as
+    :func:`topicutils.calibration.reliability_table` gives them): the observed share of
+    change against the predicted probability, the diagonal being a calibrated model."""
+    fig, ax = plt.subplots(figsize=(5, 4.5))
+    ax.plot([0, 1], [0, 1], color="#999999", lw=1, linestyle="--", label="calibrated")
+    palette = dict(zip(curves["model"].unique(), sns.color_palette("tab10")))
+    for name, part in curves.groupby("model", sort=False):
+        ax.plot(part["predicted"], part["observed"], marker="o", ms=4, lw=1.3, color=palette[name], label=name)
+    ax.set(xlabel="predicted probability of change", ylabel="observed share of appropriate/needed",
+           xlim=(0, 1), ylim=(0, 1), title=title)
+    ax.legend(frameon=False, fontsize=8)
+    sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig

@@ -45,6 +45,22 @@ def row_metrics(y_true, y_pred, classes, change_score=None) -> dict:
     return out
 
 
+def heldout_with_training(holdout: pd.DataFrame, oof: pd.DataFrame, task_name: str = "step1"):
+    """Yield ``(model, held-out session, its held-out rows, that split's training rows out
+    of fold)`` for each model and held-out session of ``holdout`` (prediction tables of
+    :func:`topicutils.generalization.prediction_table`, ``oof`` with ``oof=True``) on one
+    task; a held-out session without training rows is passed over, and training rows from
+    the held-out session itself are an error (what is fitted on them would have seen it)."""
+    oof, holdout = oof[oof["task"] == task_name], holdout[holdout["task"] == task_name]
+    for (model, session), part in holdout.groupby(["model", "holdout_session"], sort=False):
+        train = oof[(oof["model"] == model) & (oof["holdout_session"] == session)]
+        if train.empty:
+            continue
+        if set(str(session).split(",")) & set(train["session"]):
+            raise ValueError(f"the out-of-fold rows for {model} include the held-out session {session}")
+        yield model, session, part, train
+
+
 def _scored(table: pd.DataFrame, keys) -> pd.DataFrame:
     from topicutils.experiments import TWO_STEP
 
