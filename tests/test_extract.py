@@ -126,7 +126,7 @@ def test_an_extracted_folder_reads_back_as_the_dataset_does(recording, tmp_path)
     assert again.returncode == 2 and "exists" in again.stderr  # never overwritten
 
 
-def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data):
+def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data, tmp_path):
     from topicutils.dataset import PAPER_VARIANT
     from topicutils.moderator import train_moderator
 
@@ -137,6 +137,23 @@ def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data
     robot.start([0, 1])
     decisions = [robot.decide(row.to_dict() | {"participant": int(row["active"])}) for _, row in table.iterrows()]
     assert len(decisions) == 3 and all(d.decision in robot.classes for d in decisions)
+    # and from the command line: a labelled recording extracted, then replayed from its folder
+    synthetic.synthetic_session(tmp_path / "recordings" / "lab-02", n_utterances=6)
+    saved = robot.save(tmp_path / "robot.skops")
+    command = [sys.executable, "-m", "topicutils"]
+    extracted = subprocess.run(command + ["extract", str(tmp_path / "recordings" / "lab-02"), "--out",
+                                          str(tmp_path / "lab-data")], capture_output=True, text=True)
+    assert extracted.returncode == 0, extracted.stderr
+    replayed = subprocess.run(command + ["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--model", str(saved)],
+                              capture_output=True, text=True)
+    assert replayed.returncode == 0, replayed.stderr
+    assert json.loads(replayed.stdout.split("model: ")[1].splitlines()[0])["utterances"] == 6
+    missing = subprocess.run(command + ["replay", "lab-03", "--data", str(tmp_path / "lab-data"), "--model", str(saved)],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and "lab-03" in missing.stderr and "lab-data" in missing.stderr
+    paper = subprocess.run(command + ["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--variant", "paper",
+                                      "--model", str(saved)], capture_output=True, text=True)
+    assert paper.returncode == 2 and paper.stderr.startswith("error: exclude_sessions names")  # no traceback
 
 
 def test_bad_recordings_get_clear_errors(recording, tmp_path):

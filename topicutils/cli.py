@@ -5,6 +5,7 @@ with JSON lines, as a robot's process (a ROS node, say) would.
     python -m topicutils replay 2022-06-29_08-18-34 --model moderator.skops --plot replay.png
     python -m topicutils decide --model moderator.skops --participants p1 p2 < utterances.jsonl
     python -m topicutils extract recordings/lab-01 --out lab-data
+    python -m topicutils replay lab-01 --data lab-data --model moderator.skops
 
 ``extract`` turns a folder of recordings (a WAV per participant, a Kinect body-tracking
 export: :mod:`topicutils.extract`) into one session of the dataset's schema.
@@ -22,6 +23,7 @@ import json
 import math
 import sys
 
+from topicutils.dataset import DatasetError
 from topicutils.moderator import Moderator, ModeratorError
 from topicutils.voice import RecordingError
 
@@ -62,10 +64,12 @@ def _replay(args) -> int:
     from topicutils.dataset import PAPER_VARIANT, load_utterances
     from topicutils.replay import judge, replay
 
-    utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
+    variant = args.variant or ("public" if args.data else "paper")  # the paper's 25 are the public dataset's
+    utterances = load_utterances(args.data, **(PAPER_VARIANT if variant == "paper" else {}))
     session = utterances[utterances["session"] == args.session]
     if session.empty:
-        raise ModeratorError(f"session {args.session!r} is not in the {args.variant} data")
+        raise ModeratorError(f"session {args.session!r} is not in the {variant} data"
+                             + (f" of {args.data}" if args.data else ""))
     timeline = replay(Moderator.load(args.model), session)  # the aggregated features' moderators
     print(timeline.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     for who in ("decision", "rule"):
@@ -139,7 +143,10 @@ def main(argv: list[str] | None = None) -> int:
     again.add_argument("session")
     again.add_argument("--model", required=True)
     again.add_argument("--plot", help="save the replay's figure to this file")
-    again.add_argument("--variant", default="paper", choices=["paper", "public"])
+    again.add_argument("--variant", choices=["paper", "public"],
+                       help="the sessions to read (default: the paper's 25; every session with --data)")
+    again.add_argument("--data", help="a dataset folder to read the session from (e.g. extract's --out; default: "
+                                      "the public dataset)")
     decide = commands.add_parser("decide", help="JSON lines of utterances on stdin, one decision per line on stdout")
     decide.add_argument("--model", required=True)
     decide.add_argument("--participants", nargs="*", help="start a discussion among these ids")
@@ -150,6 +157,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"train": _train, "replay": _replay, "decide": _decide, "extract": _extract}[args.command](args)
-    except (ModeratorError, RecordingError) as error:
+    except (ModeratorError, RecordingError, DatasetError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -77,6 +77,17 @@ class Decision:
         return asdict(self)
 
 
+def onnx_session(graph: bytes):
+    """An ONNX Runtime session for one decision at a time: on the CPU, on one thread (a
+    pool of threads costs more than it saves on one row, and a robot's loop keeps its other
+    cores)."""
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    return onnxruntime.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
+
+
 def speaker_stats(session: dict | None, speaker: str) -> "OnlineStats":
     """The running statistics of a discussion's speaker; an error if no discussion was
     started or the speaker is not in it."""
@@ -170,10 +181,7 @@ class Moderator:
     def use_onnx(self) -> "Moderator":
         """Decide with ONNX Runtime on the exported graph (:meth:`to_onnx`) instead of
         scikit-learn: the same probabilities to float precision, in a fraction of the time."""
-        import onnxruntime
-
-        self._onnx = onnxruntime.InferenceSession(self._onnx_graph().SerializeToString(),
-                                                  providers=["CPUExecutionProvider"])
+        self._onnx = onnx_session(self._onnx_graph().SerializeToString())
         return self
 
     @property

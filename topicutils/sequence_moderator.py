@@ -35,7 +35,8 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from torch import nn
 
 from topicutils.features import SEQUENCE_SIGNALS
-from topicutils.moderator import UTTERANCE_FIELDS, Decision, ModeratorError, OnlineStats, choose, rule_decision, speaker_stats
+from topicutils.moderator import (UTTERANCE_FIELDS, Decision, ModeratorError, OnlineStats, choose, onnx_session,
+                                  rule_decision, speaker_stats)
 from topicutils.models import model as model_spec
 from topicutils.preprocessing import SequenceScaler
 from topicutils.recurrent import VariationalRecurrent
@@ -163,11 +164,9 @@ class SequenceModerator:
         """Decide with ONNX Runtime on the exported graph instead of PyTorch."""
         import tempfile
 
-        import onnxruntime
-
         with tempfile.TemporaryDirectory() as folder:
             graph = self.to_onnx(Path(folder) / "decision.onnx").read_bytes()
-        self._onnx = onnxruntime.InferenceSession(graph, providers=["CPUExecutionProvider"])
+        self._onnx = onnx_session(graph)
         return self
 
     @property
