@@ -57,6 +57,8 @@ RNN_BATCH: int = 32  # and their one batch size
 KFOLD_SPLITS: int = 5  # folds of the repeated grouped K-fold
 KFOLD_REPEATS: int = 2  # and its repeats (QUICK: one repeat, its first two folds)
 CALIBRATION: str = "sigmoid"  # the calibration map: "sigmoid" (Platt's) or "isotonic"
+AIM_STEP1: float = 0.79  # the macro F1 this study aims at on unseen sessions, step 1
+AIM_THREE: float = 0.50  # and on three classes
 
 # %%
 results.reset("09_generalization")
@@ -229,6 +231,9 @@ chosen = operating[operating["point"] == "chosen"].set_index("model")
 cal = calibration.set_index("model")
 cal_best = f"{best['step1']['model']} ({CALIBRATION})"
 rf_cv = protocols.set_index(["model", "task", "protocol"])
+by_size = sizes[sizes["task"] == "step1"].set_index("model").filter(like="-person")
+size_wins = int((by_size.loc[best["step1"]["model"]] > by_size.loc["SPB"]).sum())
+three = pooled[(pooled["task"] == "three_class") & (pooled["model"] == best["three_class"]["model"])].iloc[0]
 wins = paired.set_index("model")
 results.record("09_generalization", summary=summary, pooled=pooled, paired=paired, sizes=sizes,
                protocols=protocols, operating=operating, sweep=sweep, sessions=len(splits), kfold=repeated,
@@ -259,12 +264,22 @@ results.glue("09_generalization", sessions=len(splits), cost_untimely=COST_UNTIM
              best_precision=chosen.loc[best["step1"]["model"], "precision"],
              best_recall=chosen.loc[best["step1"]["model"], "recall"],
              best_untimely=chosen.loc[best["step1"]["model"], "untimely"],
+             size_wins=size_wins, n_sizes=by_size.shape[1], aim_step1=AIM_STEP1, aim_three=AIM_THREE,
+             step1_aim=("reached" if best["step1"]["mean"] >= AIM_STEP1 else
+                        f"not reached, {AIM_STEP1 - best['step1']['mean']:.2f} short"),
+             three_aim=("reached" if best["three_class"]["mean"] >= AIM_THREE else
+                        f"not reached, {AIM_THREE - best['three_class']['mean']:.2f} short"),
+             three_not=three["f1[not appropriate]"], three_appropriate=three["f1[appropriate]"],
+             three_needed=three["f1[needed]"],
              best_rho=sizes.set_index(["task", "model"]).loc[("step1", best["step1"]["model"]), RHO],
              paper_holdout_rf=value(protocols, model="RF", task="step1", protocol="paper holdout"),
              sessionwise_rf=value(protocols, model="RF", task="step1", protocol="unseen sessions"));
 
 # %% [markdown]
 # ## Recap
+# - The aims set for this study, a macro F1 of {glue:text}`aim_step1:.2f` on step 1 and
+#   {glue:text}`aim_three:.2f` on three classes over unseen sessions, are
+#   {glue:text}`step1_aim` and {glue:text}`three_aim` respectively.
 # - Over {glue:text}`sessions` held-out sessions, the best step-1 model is
 #   {glue:text}`best_step1` at a macro F1 of {glue:text}`best_step1_f1:.2f` (95 % interval
 #   over sessions {glue:text}`best_step1_low:.2f`–{glue:text}`best_step1_high:.2f`); the
@@ -273,10 +288,14 @@ results.glue("09_generalization", sessions=len(splits), cost_untimely=COST_UNTIM
 #   {glue:text}`rf_step1:.2f`, with class weights instead of resampling
 #   {glue:text}`rfcw_step1:.2f`.
 # - Session by session, {glue:text}`best_step1` beats the rule in {glue:text}`best_wins`
-#   sessions and loses in {glue:text}`best_losses` (Wilcoxon p = {glue:text}`best_p:.3f`).
+#   sessions and loses in {glue:text}`best_losses` (Wilcoxon p = {glue:text}`best_p:.3f`);
+#   its mean beats the rule's in {glue:text}`size_wins` of {glue:text}`n_sizes` group sizes.
 # - On three classes the best is {glue:text}`best_three` at {glue:text}`best_three_f1:.2f`;
 #   the random forest scores {glue:text}`rf_three:.2f` (RF-cw {glue:text}`rfcw_three:.2f`),
-#   and its two steps chained {glue:text}`rf_two_step:.2f`.
+#   and its two steps chained {glue:text}`rf_two_step:.2f`. Pooled over the held-out
+#   rows, {glue:text}`best_three`'s F1 is {glue:text}`three_not:.2f` on *not
+#   appropriate*, {glue:text}`three_appropriate:.2f` on *appropriate* and
+#   {glue:text}`three_needed:.2f` on *needed*.
 # - At the operating point chosen on the training sessions (an untimely change costing
 #   {glue:text}`cost_untimely:.1f` missed ones), {glue:text}`best_step1` is right in
 #   {glue:text}`best_precision:.0%` of the changes it decides, catches
