@@ -3,8 +3,8 @@ out, online normalisation included), per backend, and the load time of its file.
 
     python benchmarks/moderator.py            # writes benchmarks/results/moderator.json
 
-Two moderators (a random forest on the aggregated features and a GRU on the 4 Hz
-sequences, step 1, the quick grids unless ``--full``) are trained on every session but
+Two moderators (the default model on the aggregated features, ``DEFAULT_MODEL``, and a
+GRU on the 4 Hz sequences, step 1, the quick grids unless ``--full``) are trained on every session but
 one; that session's utterances are decided one at a time, ``--repeats`` times, with the
 model's own library (scikit-learn, PyTorch) and with ONNX Runtime, on one thread. The GRU
 sees the rows whose sequences are complete (it refuses missing samples). The file names
@@ -65,7 +65,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     from topicutils.dataset import PAPER_VARIANT, load_utterances
-    from topicutils.moderator import Moderator, train_moderator
+    from topicutils.moderator import DEFAULT_MODEL, Moderator, train_moderator
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import git_commit
     from topicutils.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
@@ -81,8 +81,8 @@ def main() -> None:
     participants = session["participant"].unique()
     report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
                   cores=os.cpu_count(), held_out=HELD_OUT, models={})
-    forest = train_moderator(utterances, sessions=others, quick=not args.full, n_jobs=1)
-    report["models"]["RF"] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
+    forest = train_moderator(utterances, model=DEFAULT_MODEL, sessions=others, quick=not args.full, n_jobs=1)
+    report["models"][DEFAULT_MODEL] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
                                       participants, args.repeats)
     sequences = load_sequences(utterances)
     wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)

@@ -202,3 +202,15 @@ def test_a_class_weighted_moderator_chooses_its_threshold_on_sessions_it_was_not
     assert judge(timeline["strict"], "decision")["untimely_share"] < judge(timeline["lenient"], "decision")["untimely_share"]
     with pytest.raises(ModeratorError, match="without threshold"):
         train_moderator(utterances, sessions=sessions, quick=True, cost_untimely=2.0, threshold=0.6)
+
+
+def test_the_default_model_is_the_recorded_best_on_unseen_sessions():
+    from topicutils.models import MODELS
+    from topicutils.moderator import DEFAULT_MODEL
+    from topicutils.reproduction import SESSIONWISE_RECORD
+
+    summary = pd.DataFrame(json.loads(SESSIONWISE_RECORD.read_text())["records"]["09_generalization"]["summary"])
+    trainable = [name for name, spec in MODELS.items()  # what train_moderator takes
+                 if spec.kind == "learned" and spec.inputs == "aggregated" and not spec.stacked]
+    step1 = summary[(summary["task"] == "step1") & summary["model"].isin(trainable)]
+    assert DEFAULT_MODEL == step1.loc[step1["mean"].idxmax(), "model"]

@@ -24,7 +24,7 @@ import math
 import sys
 
 from topicutils.dataset import DatasetError
-from topicutils.moderator import Moderator, ModeratorError
+from topicutils.moderator import DEFAULT_MODEL, Moderator, ModeratorError
 from topicutils.voice import RecordingError
 
 
@@ -123,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     train = commands.add_parser("train", help="train a moderator and write it to a file")
     train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
-    train.add_argument("--model", default="RF", help="DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default RF)")
+    train.add_argument("--model", default=DEFAULT_MODEL,
+                       help=f"DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default {DEFAULT_MODEL}: the best on unseen sessions)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
     train.add_argument("--features", default="all", help="all, acoustic or kinect")
     which = train.add_mutually_exclusive_group()

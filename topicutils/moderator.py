@@ -14,7 +14,7 @@ A moderator is saved with :mod:`skops` (no pickle: only the types listed in
 training sessions, a hash of the training data, package versions and its CV score; its
 model and preprocessing can also be exported to ONNX (:meth:`Moderator.to_onnx`).
 
-    moderator = train_moderator(load_utterances(**PAPER_VARIANT), model="RF", task="step1")
+    moderator = train_moderator(load_utterances(**PAPER_VARIANT), model="RF-cw", task="step1")
     moderator.save("moderator.skops")
     robot = Moderator.load("moderator.skops")
     robot.start(["s01_p1", "s01_p2"])
@@ -45,6 +45,12 @@ from topicutils.selection import forward_selection
 from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
 from topicutils.tasks import task as get_task
 
+#: The default decision model: the best model on unseen sessions (step 1's mean macro F1
+#: over held-out sessions) that a moderator trains from the aggregated features, in the
+#: committed record of chapter 09's full run (``benchmarks/results/sessionwise-full.json``;
+#: a test keeps the two in step). The random forest with class weights instead of the
+#: paper's resampling.
+DEFAULT_MODEL = "RF-cw"
 #: Version of the saved file's layout; a file of another version is refused.
 FORMAT = 1
 #: What an utterance must carry besides its features: who spoke, and what the rule reads.
@@ -329,7 +335,7 @@ def _data_hash(rows: pd.DataFrame) -> str:
     return format(int(pd.util.hash_pandas_object(rows.astype({"label": str}), index=False).sum()) % 2**64, "016x")
 
 
-def train_moderator(utterances: pd.DataFrame, *, model: str = "RF", task: str = "step1", features: str = "all",
+def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, task: str = "step1", features: str = "all",
                     sessions=None, quick: bool = False, balance_on: str | None = None, prior_weight: float = 5.0,
                     threshold: float | None = None, cost_untimely: float | None = None, inner: str = "session",
                     random_state: int = 0, n_jobs: int | None = None) -> Moderator:
