@@ -15,6 +15,13 @@ from topicutils.features import LABELS
 LABEL_COLORS = dict(zip(LABELS, ("#4C72B0", "#DD8452", "#C44E52"))) | {"appropriate/needed": "#8C5A9E"}
 
 
+def _model_palette(models) -> dict:
+    """A colour per model, as many as there are (tab10, then tab20's light shades)."""
+    models = list(models)
+    colours = sns.color_palette("tab10") + sns.color_palette("tab20")[1::2]
+    return dict(zip(models, colours if len(models) <= len(colours) else sns.color_palette("husl", len(models))))
+
+
 def _label_legend(ax: plt.Axes, **kwargs) -> None:
     handles = [Patch(color=LABEL_COLORS[label], label=label) for label in LABELS]
     ax.legend(handles=handles, frameon=False, **kwargs)
@@ -464,7 +471,7 @@ def plot_precision_recall(curves: pd.DataFrame, points: pd.DataFrame | None = No
     chosen at other costs of an untimely change (``sweep``: cost, model, recall, precision)
     labelled with their cost."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    palette = dict(zip(curves["model"].unique(), sns.color_palette("tab10")))
+    palette = _model_palette(curves["model"].unique())
     for name, part in curves.groupby("model", sort=False):
         if len(part) == 1:  # a yes-or-no rule: one point
             ax.scatter(part["recall"], part["precision"], color=palette[name], marker="D", s=40, label=name, zorder=3)
@@ -556,7 +563,7 @@ def plot_reliability(curves: pd.DataFrame, title: str = "step 1 on unseen sessio
     change against the predicted probability, the diagonal being a calibrated model."""
     fig, ax = plt.subplots(figsize=(5, 4.5))
     ax.plot([0, 1], [0, 1], color="#999999", lw=1, linestyle="--", label="calibrated")
-    palette = dict(zip(curves["model"].unique(), sns.color_palette("tab10")))
+    palette = _model_palette(curves["model"].unique())
     for name, part in curves.groupby("model", sort=False):
         ax.plot(part["predicted"], part["observed"], marker="o", ms=4, lw=1.3, color=palette[name], label=name)
     ax.set(xlabel="predicted probability of change", ylabel="observed share of appropriate/needed",
