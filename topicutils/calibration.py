@@ -25,11 +25,8 @@ from sklearn.isotonic import IsotonicRegression
 from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import brier_score_loss, log_loss
 
-from topicutils.sessionwise import heldout_with_training
+from topicutils.sessionwise import CHANGE, STAY, heldout_with_training, says_yes_or_no
 from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
-
-#: The score a calibration maps, and its complement.
-CHANGE, STAY = f"p[{APPROPRIATE_OR_NEEDED}]", f"p[{NOT_APPROPRIATE}]"
 #: The calibration maps :func:`calibrate` knows.
 METHODS = ("sigmoid", "isotonic")
 _EPS = 1e-6
@@ -62,7 +59,7 @@ def calibrate(holdout: pd.DataFrame, oof: pd.DataFrame, method: str = "sigmoid")
     ``<model> (<method>)``. A model that only says yes or no (the rule) is left out."""
     parts = []
     for model, _, part, train in heldout_with_training(holdout, oof, "step1"):
-        if train[CHANGE].nunique() <= 2:
+        if says_yes_or_no(train[CHANGE]):
             continue
         mapped = fit_calibration(train["y"] == APPROPRIATE_OR_NEEDED, train[CHANGE], method)(part[CHANGE])
         parts.append(part.assign(**{"model": f"{model} ({method})", CHANGE: mapped, STAY: 1 - mapped,
@@ -95,7 +92,7 @@ def reliability_table(holdout: pd.DataFrame, n_bins: int = 10) -> pd.DataFrame:
     of change (bins without rows are left out)."""
     parts = []
     for model, part in holdout[holdout["task"] == "step1"].groupby("model", sort=False):
-        if part[CHANGE].nunique() <= 2:
+        if says_yes_or_no(part[CHANGE]):
             continue
         observed, predicted = calibration_curve(part["y"] == APPROPRIATE_OR_NEEDED, np.clip(part[CHANGE], 0, 1),
                                                 n_bins=n_bins)

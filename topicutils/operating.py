@@ -16,10 +16,8 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import precision_recall_curve
 
-from topicutils.sessionwise import heldout_with_training
+from topicutils.sessionwise import CHANGE, heldout_with_training, says_yes_or_no
 from topicutils.tasks import APPROPRIATE_OR_NEEDED
-
-CHANGE = f"p[{APPROPRIATE_OR_NEEDED}]"
 
 
 def cost_threshold(is_change, change_score, cost_untimely: float = 2.0, cost_late: float = 1.0) -> float:
@@ -99,7 +97,7 @@ def precision_recall_table(holdout: pd.DataFrame) -> pd.DataFrame:
         precision, recall, thresholds = precision_recall_curve(part["y"] == APPROPRIATE_OR_NEEDED, part[CHANGE])
         curve = pd.DataFrame(dict(model=model, threshold=np.append(thresholds, np.inf), recall=recall,
                                   precision=precision))
-        if part[CHANGE].nunique() <= 2:
+        if says_yes_or_no(part[CHANGE]):
             curve = curve[curve["threshold"] == part[CHANGE].max()]
         parts.append(curve)
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()

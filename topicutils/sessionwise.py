@@ -21,6 +21,14 @@ from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE, TASKS
 
 #: Columns that identify one model's scores of one session in :func:`session_scores`.
 SESSION_KEYS = ["task", "model", "holdout_session"]
+#: A prediction table's column of step 1's score of change, and of its complement.
+CHANGE, STAY = f"p[{APPROPRIATE_OR_NEEDED}]", f"p[{NOT_APPROPRIATE}]"
+
+
+def says_yes_or_no(change_score) -> bool:
+    """Whether a model's scores of change take two values at most (a rule that decides
+    without a graded score, which has no curve to threshold or calibrate)."""
+    return pd.Series(change_score).nunique() <= 2
 
 
 def row_metrics(y_true, y_pred, classes, change_score=None) -> dict:
@@ -68,7 +76,7 @@ def _scored(table: pd.DataFrame, keys) -> pd.DataFrame:
     for key, part in table.groupby(keys, sort=False):
         task_name = dict(zip(keys, key))["task"]
         classes = TASKS["three_class" if task_name == TWO_STEP else task_name].classes
-        change = part[f"p[{APPROPRIATE_OR_NEEDED}]"].to_numpy() if task_name == "step1" else None
+        change = part[CHANGE].to_numpy() if task_name == "step1" else None
         rows.append(dict(zip(keys, key)) | row_metrics(part["y"], part["pred"], classes, change))
     return pd.DataFrame(rows)
 
