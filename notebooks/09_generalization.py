@@ -65,10 +65,7 @@ results.reset("09_generalization")
 models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
 blends = [tuple(b.split("+")) for b in ("RF+LR" if QUICK else BLENDS).split()]
 light = {"hidden_size": [int(h) for h in RNN_HIDDEN.split()], "batch_size": [RNN_BATCH]}
-runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"GRU": light})
-# The LSTM has a runner of its own with the same light grid: a runner's grids are part of
-# every cell's cache key, so naming the LSTM in the first one's would refit every model.
-own = {"LSTM": session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"LSTM": light})} if "LSTM" in models else {}
+runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"GRU": light, "LSTM": light})
 splits = held_out(runner, per_size=1 if QUICK else None)
 sessions = session_summary(runner.utterances)
 f"{len(splits)} held-out sessions, models {', '.join(models)}"
@@ -79,7 +76,7 @@ f"{len(splits)} held-out sessions, models {', '.join(models)}"
 # decision as well), and the speech-and-pause rule on step 1.
 
 # %%
-study = run_study(runner, models, splits, tasks=STUDY_TASKS, blends=blends, runners=own)
+study = run_study(runner, models, splits, tasks=STUDY_TASKS, blends=blends)
 summary = summarise(study.scores)
 learned = summary[~summary["model"].isin(["SPB", "majority", "stratified"])]
 best = {t: learned[learned["task"] == t].sort_values("mean").iloc[-1] for t in ("step1", "three_class")}

@@ -63,6 +63,16 @@ def test_a_change_of_data_or_settings_is_not_served_from_the_cache():
     assert _runner(table)._key != _runner(relabelled)._key  # labels are part of the data
 
 
+def test_a_model_s_grid_keys_its_own_cells_only(monkeypatch):
+    table = synthetic_utterances()
+    first = _runner(table).run_cell(Cell("all", 0, "DT"))
+    runner = _runner(table, grids={"DT": {"max_depth": [1]}})
+    assert not runner.run_cell(Cell("all", 0, "DT"))["f1_macro"].equals(first["f1_macro"])  # its own grid: computed
+    monkeypatch.setattr(ExperimentRunner, "_compute_cell", lambda self, cell: pytest.fail("computed again"))
+    monkeypatch.setattr(experiments, "forward_selection", lambda *a, **k: pytest.fail("selected again"))
+    pd.testing.assert_frame_equal(_runner(table, grids={"SVM": {"C": [1.0]}}).run_cell(Cell("all", 0, "DT")), first)
+
+
 def test_selection_and_scalers_see_training_rows_only(monkeypatch):
     runner = _runner(synthetic_utterances())
     seen = {}

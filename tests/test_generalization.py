@@ -3,6 +3,8 @@ predictions kept and chained, the operating threshold chosen without the held-ou
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -218,5 +220,7 @@ def test_resampling_before_the_folds_flatters_the_cv_on_shuffled_labels():
     honest = results.groupby("split")["cv_f1"].first().to_numpy()
     assert np.all(honest < 0.58)  # chance, resampled inside the folds
     assert np.all(np.asarray(leaky) > honest + 0.05)  # the duplicates on both sides of a fold
+    chosen = results.groupby("split")["best_params"].first()  # the setting as the cached cells keep it
+    assert [resampled_before_folds_cv(runner, c, "step1", params=json.loads(chosen[c.split])) for c in cells] == leaky
     with pytest.raises(ValueError, match="resampled models"):
         resampled_before_folds_cv(runner, grid(["all"], ["LR"], [0], tasks=("step1",))[0], "step1")

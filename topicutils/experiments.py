@@ -174,7 +174,7 @@ class ExperimentRunner:
             data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
         self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
                          unseen=unseen, participant_stats=participant_stats, min_std=min_std, inner=inner,
-                         grids=self.grids, keep_predictions=keep_predictions, code=code_fingerprint())
+                         code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
     def rows(self, group: str) -> pd.DataFrame:
@@ -251,6 +251,14 @@ class ExperimentRunner:
 
     # -- caching ---------------------------------------------------------------------
     def _cache_path(self, kind: str, key: dict) -> Path:
+        """Where a result of ``kind`` is kept: named by the runner's settings and ``key``.
+        A cell's results, fitted models and predictions are named by their own model's
+        grid too, not by the whole ``grids``: naming one model's grid leaves every other
+        model's cells, and the selections (which no grid shapes), where they were."""
+        if "model" in key:
+            key = key | {"grid": self.grids.get(key["model"])}
+        if kind == "cell":  # a cached cell of a runner without predictions has none to read
+            key = key | {"keep_predictions": self.keep_predictions}
         return cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
 
     def _cached(self, kind: str, key: dict, compute):

@@ -16,6 +16,8 @@ scores them per session and pooled, and :mod:`topicutils.operating` picks step 1
 
 from __future__ import annotations
 
+import json
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -257,8 +259,10 @@ def by_group_size(scores: pd.DataFrame, sessions: pd.DataFrame, metric: str = "f
 RHO = "Spearman ρ with share not appropriate"
 
 
-def resampled_before_folds_cv(runner: ExperimentRunner, cell: Cell, task_name: str, n_splits: int = 5) -> float:
-    """The CV macro F1 of a cell's chosen setting when the training rows are scaled and
+def resampled_before_folds_cv(runner: ExperimentRunner, cell: Cell, task_name: str, n_splits: int = 5,
+                              params: dict | None = None) -> float:
+    """The CV macro F1 of a cell's chosen setting (``params``, as its results' ``best_params``
+    hold them; default: the runner fits the cell) when the training rows are scaled and
     resampled *before* they are cut into folds, as the paper did (Sec. V-B): copies of an
     oversampled utterance then sit in training and validation folds alike. The runner's own
     CV score (``cv_f1``) resamples inside each fold's training part instead."""
@@ -270,7 +274,7 @@ def resampled_before_folds_cv(runner: ExperimentRunner, cell: Cell, task_name: s
     view, X, y = runner.task_data(cell.group, cell.split, task_name, columns)
     pipe = runner.pipeline(spec, columns, runner.balance_feature(cell, task_name), view.seed,
                            runner.scaling(cell.group, cell.split, task_name, X))
-    pipe.set_params(**runner.fitted(cell, task_name).params)
+    pipe.set_params(**(runner.fitted(cell, task_name).params if params is None else params))
     X_balanced, y_balanced = Pipeline(pipe.steps[:-1]).fit_resample(X.iloc[view.train], y.iloc[view.train].astype(str))
     folds = StratifiedKFold(n_splits, shuffle=True, random_state=view.seed)
     return float(cross_val_score(clone(pipe.steps[-1][1]), X_balanced, y_balanced, cv=folds, scoring="f1_macro").mean())
@@ -298,8 +302,9 @@ def protocol_comparison(study: Study, models, *, quick: bool = False, seed: int 
             add(model, task_name, f"paper {set_name}", part[part["set"] == set_name].groupby("seed")["f1_macro"].mean())
         add(model, task_name, "paper CV", part.groupby("seed")["cv_f1"].first())
         cells = {c.split: c for c in grid(["all"], [model], runner.split_indices(), tasks=tuple(tasks))}
+        chosen = part.groupby("split")["best_params"].first()  # read from the cached cells, not refitted
         add(model, task_name, "paper CV, resampled before folds",
-            [resampled_before_folds_cv(runner, cells[s], task_name) for s in sorted(part["split"].unique())])
+            [resampled_before_folds_cv(runner, cells[s], task_name, params=json.loads(p)) for s, p in chosen.items()])
         scores = study.scores[(study.scores["model"] == model) & (study.scores["task"] == task_name)]
         add(model, task_name, "unseen sessions", scores["f1_macro"])
         members = study.members[(study.members["model"] == model) & (study.members["task"] == task_name)]
