@@ -4,9 +4,11 @@ out, online normalisation included), per backend, and the load time of its file.
     python benchmarks/moderator.py            # writes benchmarks/results/moderator.json
 
 Two moderators (the default model on the aggregated features, ``DEFAULT_MODEL``, and a
-GRU on the 4 Hz sequences, step 1, the quick grids unless ``--full``) are trained on every session but
-one; that session's utterances are decided one at a time, ``--repeats`` times, with the
-model's own library (scikit-learn, PyTorch) and with ONNX Runtime, on one thread. The GRU
+GRU on the 4 Hz sequences, step 1, with their full grids as ``python -m topicutils train``
+fits them, the quick grids with ``--quick``) are trained on every session but one; that
+session's utterances are decided one at a time, ``--repeats`` times after one untimed
+pass (a robot's process is warm after its first decisions), with the model's own library
+(scikit-learn, PyTorch) and with ONNX Runtime, on one thread. The GRU
 sees the rows whose sequences are complete (it refuses missing samples). The file names
 the commit.
 """
@@ -28,7 +30,11 @@ HELD_OUT = "2022-06-29_08-18-34"
 
 
 def _latencies(moderator, rows: list[dict], participants, repeats: int) -> np.ndarray:
-    """Milliseconds of each decision, the session decided ``repeats`` times from its start."""
+    """Milliseconds of each decision, the session decided ``repeats`` times from its start
+    after one untimed pass."""
+    moderator.start(participants)
+    for row in rows:  # untimed
+        moderator.decide(row)
     times = []
     for _ in range(repeats):
         moderator.start(participants)
@@ -59,6 +65,16 @@ def _measure(moderator, load, suffix: str, rows: list[dict], participants, repea
     return report
 
 
+def _pin_to_one_core() -> int | None:
+    """Run this process on one core (the last; Linux), as a robot's decision loop would
+    have one, so the latencies are not those of a process the scheduler moves around."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    core = max(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return core
+
+
 def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
@@ -72,23 +88,24 @@ def main() -> None:
     from topicutils.sequences import load_sequences, wide_sequences
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--full", action="store_true", help="the models' full grids")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="the models' quick grids")
+    parser.add_argument("--repeats", type=int, default=20, help="passes over the session timed")
     args = parser.parse_args()
     utterances = load_utterances(**PAPER_VARIANT)
     others = sorted(set(utterances["session"]) - {HELD_OUT})
     session = utterances[utterances["session"] == HELD_OUT].sort_values("end")
     participants = session["participant"].unique()
     report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), held_out=HELD_OUT, models={})
-    forest = train_moderator(utterances, model=DEFAULT_MODEL, sessions=others, quick=not args.full, n_jobs=1)
-    report["models"][DEFAULT_MODEL] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
-                                      participants, args.repeats)
+                  cores=os.cpu_count(), held_out=HELD_OUT, grids="quick" if args.quick else "full", models={})
+    forest = train_moderator(utterances, model=DEFAULT_MODEL, sessions=others, quick=args.quick, n_jobs=2)
     sequences = load_sequences(utterances)
     wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
     complete = sequences.complete
     gru = train_sequence_moderator(utterances[complete].reset_index(drop=True), wide[complete].reset_index(drop=True),
-                                   sessions=others, quick=not args.full, n_jobs=1)
+                                   sessions=others, quick=args.quick, n_jobs=2)
+    report["pinned_core"] = _pin_to_one_core()  # after the training, which may use every core
+    report["models"][DEFAULT_MODEL] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
+                                               participants, args.repeats)
     rows = [sequence_utterance(row, wide.loc[i]) for i, row in session.iterrows() if complete[i]]
     report["models"]["GRU"] = _measure(gru, SequenceModerator.load, ".zip", rows, participants, args.repeats)
     RESULTS.mkdir(exist_ok=True)

@@ -24,6 +24,7 @@ model and preprocessing can also be exported to ONNX (:meth:`Moderator.to_onnx`)
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -133,6 +134,12 @@ class OnlineStats:
 
     def update(self, x: np.ndarray) -> None:
         """Count one more utterance of the participant."""
+        if np.isfinite(x).all():  # every feature seen: Welford's update as it is (the moderator's case)
+            self.weight = self.weight + 1
+            delta = x - self.mean
+            self.mean = self.mean + delta / self.weight
+            self.sum_squares = self.sum_squares + delta * (x - self.mean)
+            return
         seen = np.isfinite(x)
         weight = self.weight + seen
         delta = np.where(seen, x - self.mean, 0.0)
@@ -181,6 +188,7 @@ class Moderator:
 
     def __post_init__(self):
         self._session: dict[str, OnlineStats] | None = None
+        self._values_of = operator.itemgetter(*self.features)  # an utterance's features, in order
         self._rule = SpeechPauseHeuristic().fit(None)
         self._onnx = None  # an ONNX Runtime session, once use_onnx() is called
 
@@ -253,12 +261,13 @@ class Moderator:
         if not isinstance(utterance, Mapping):
             raise ModeratorError(f"an utterance is a mapping of field to value, not {type(utterance).__name__}")
         try:  # the common case in one pass; any problem is named below
-            values = np.fromiter((utterance[name] for name in self.features), float, len(self.features))
+            values = np.array(self._values_of(utterance), dtype=float).reshape(-1)
         except (KeyError, TypeError, ValueError):
             values = self._named_problem(utterance)
         if not all(field in utterance for field in UTTERANCE_FIELDS):
             self._named_problem(utterance)
         if not np.isfinite(values).all():
+            values = self._named_problem(utterance)  # a None or a string is named as such, not as NaN
             bad = [name for name, v in zip(self.features, values) if not math.isfinite(v)]
             raise ModeratorError(f"feature(s) {bad[:5]} are not finite numbers (NaN or inf): the moderator does not "
                                  "guess a missing feature")
