@@ -154,6 +154,22 @@ def test_offline_normalisation_uses_the_whole_session_and_online_does_not(modera
                                online["p_change"].iloc[:len(session) // 2])
 
 
+def test_a_block_of_samples_counts_as_its_rows_one_by_one():
+    x = np.random.default_rng(2).normal(3, 2, size=(17, 4))
+    with_gap = x.copy()
+    with_gap[5, 1] = np.nan  # a missing sample takes the row-by-row path
+    for rows in (x, with_gap):
+        one_by_one, at_once = (OnlineStats(np.ones(4), np.full(4, 2.0), prior_weight=5) for _ in range(2))
+        for row in rows:
+            one_by_one.update(row)
+        at_once.update_many(rows)
+        for name in ("weight", "mean", "sum_squares"):
+            np.testing.assert_allclose(getattr(at_once, name), getattr(one_by_one, name))
+    fixed = FixedStats(x)
+    fixed.update_many(x + 100)  # the offline statistics do not move
+    np.testing.assert_allclose(fixed.mean, x.mean(axis=0))
+
+
 def test_online_statistics_end_where_the_offline_ones_are():
     x = np.random.default_rng(1).normal(3, 2, size=(30, 4))
     online = OnlineStats(np.zeros(4), np.ones(4), prior_weight=0)  # no prior: only the speaker's utterances

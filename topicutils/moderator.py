@@ -147,6 +147,21 @@ class OnlineStats:
         self.sum_squares = self.sum_squares + np.where(seen, delta * (x - mean), 0.0)
         self.mean, self.weight = mean, weight
 
+    def update_many(self, xs: np.ndarray) -> None:
+        """Count several utterances (or samples) of the participant at once, rows of
+        ``xs``: the same statistics as :meth:`update` on each row in turn, to rounding
+        (Chan et al.'s pooled update where every value is finite)."""
+        xs = np.asarray(xs, dtype=float)
+        if not np.isfinite(xs).all():
+            for x in xs:
+                self.update(x)
+            return
+        n, mean = len(xs), xs.mean(axis=0)
+        weight = self.weight + n
+        delta = mean - self.mean
+        self.sum_squares = self.sum_squares + ((xs - mean) ** 2).sum(axis=0) + delta ** 2 * self.weight * n / weight
+        self.mean, self.weight = self.mean + delta * n / weight, weight
+
     def zscore(self, x: np.ndarray) -> np.ndarray:
         """``x`` standardised with the statistics so far (a zero spread counts as 1)."""
         std = np.sqrt(self.sum_squares / self.weight)
@@ -163,6 +178,9 @@ class FixedStats(OnlineStats):
         self.sum_squares = np.nanvar(values, axis=0) * len(values)
 
     def update(self, x: np.ndarray) -> None:
+        pass
+
+    def update_many(self, xs: np.ndarray) -> None:
         pass
 
 

@@ -101,11 +101,10 @@ class SequenceModerator:
         ``amount_speech`` and ``duration_pause``."""
         values, speaker, rule_inputs = self._read(utterance)
         stats = speaker_stats(self._session, speaker)
-        for step in values:  # every sample counts, as the statistics are pooled over steps
-            stats.update(step)
+        stats.update_many(values)  # every sample counts, as the statistics are pooled over steps
         z = stats.zscore(values).astype(np.float32)
         if self._onnx is None:
-            with torch.no_grad():
+            with torch.inference_mode():
                 probabilities = self.decision(torch.from_numpy(z)[None])[0].numpy()
         else:
             probabilities = self._onnx.run(["probabilities"], {"Z": z[None]})[0][0]
