@@ -27,6 +27,7 @@ from sklearn.metrics import brier_score_loss, log_loss
 
 from topicutils.sessionwise import CHANGE, STAY, heldout_with_training, says_yes_or_no
 from topicutils.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
+
 #: The calibration maps :func:`calibrate` knows.
 METHODS = ("sigmoid", "isotonic")
 _EPS = 1e-6

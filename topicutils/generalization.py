@@ -17,7 +17,6 @@ scores them per session and pooled, and :mod:`topicutils.operating` picks step 1
 from __future__ import annotations
 
 import json
-
 from dataclasses import dataclass
 
 import numpy as np
