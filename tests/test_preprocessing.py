@@ -45,6 +45,19 @@ def test_unseen_participants_global_or_own():
     assert own["x"].mean() == pytest.approx(0, abs=1e-12) and own["x"].std(ddof=0) == pytest.approx(1)
 
 
+def test_a_participant_without_a_spread_or_without_an_id_falls_back_to_the_overall_statistics():
+    frame = _frame()
+    train = pd.concat([frame, pd.DataFrame({"x": [7.0], "noise": [0.0], "participant": ["solo"]})], ignore_index=True)
+    scaler = ParticipantScaler(unseen="own").fit(train)
+    overall_mean, overall_std = train["x"].mean(), train["x"].std(ddof=0)
+    probe = pd.DataFrame({"x": [9.0, 9.0, 9.0], "noise": [0.0] * 3, "participant": ["solo", None, "a"]})
+    out = scaler.transform(probe)["x"].to_numpy()
+    a = train.loc[train["participant"] == "a", "x"]
+    np.testing.assert_allclose(out, [(9 - 7) / overall_std,  # one row: its own mean, the overall spread
+                                     (9 - overall_mean) / overall_std,  # no participant: the overall statistics
+                                     (9 - a.mean()) / a.std(ddof=0)])
+
+
 def test_near_constant_columns_are_zeroed_unless_asked():
     frame = _frame()
     assert (ParticipantScaler().fit_transform(frame)["noise"] == 0).all()

@@ -32,6 +32,13 @@ from sklearn.utils.validation import check_is_fitted
 from topicutils.sequences import sequence_column
 
 
+def _take(stats: pd.DataFrame, at: np.ndarray) -> np.ndarray:
+    """Rows ``at`` of a table of statistics as an array; NaN where ``at`` is -1 (no row)."""
+    out = np.full((len(at), stats.shape[1]), np.nan)
+    out[at >= 0] = stats.to_numpy(dtype=float)[at[at >= 0]]
+    return out
+
+
 class ParticipantScaler(TransformerMixin, BaseEstimator):
     """Z-score each feature per participant, with statistics learnt from training rows.
 
@@ -93,7 +100,7 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
 
     def fit(self, X, y=None):
         """Learn the overall and per-participant mean and std of the training rows (and of
-        the ``context`` rows, if any)."""
+        the ``context`` rows, if any), and the per-participant ones of ``unseen_rows``."""
         columns = self._check(X)
         if self.context is not None and len(self.context):
             X = pd.concat([X[columns + [self.group]], self._extra("context", columns)], ignore_index=True)
@@ -102,28 +109,33 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
         self.n_features_in_ = len(columns)
         self.mean_, self.std_ = values.mean(), values.std(ddof=0)
         self.participant_mean_, self.participant_std_ = self._stats(values, X[self.group])
+        given = self._extra("unseen_rows", columns) if self.unseen_rows is not None and len(self.unseen_rows) else None
+        self.unseen_mean_, self.unseen_std_ = (self._stats(given[columns].astype(float), given[self.group])
+                                               if given is not None else (values.iloc[:0], values.iloc[:0]))
         self.near_constant_ = (self.std_ < self.min_std) if self.min_std is not None else self.std_ < 0
         return self
 
-    def _frame_stats(self, X: pd.DataFrame, values: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """Mean and std for every row: its participant's, else as ``unseen`` says."""
+    def _frame_stats(self, X: pd.DataFrame, values: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and std for every row (arrays, rows × columns): its participant's, else as
+        ``unseen`` says. Rows are picked by position, not reindexed frames: the same
+        values, at a small part of pandas' cost on every transform of every fold."""
         groups = X[self.group].to_numpy()
-        mean = self.participant_mean_.reindex(groups)
-        std = self.participant_std_.reindex(groups)
-        unseen = ~pd.Index(groups).isin(self.participant_mean_.index)
-        if unseen.any() and self.unseen == "own":
-            own_mean, own_std = self._stats(values[unseen], X.loc[unseen, self.group])
-            if self.unseen_rows is not None and len(self.unseen_rows):
-                given = self._extra("unseen_rows", list(values.columns))
-                given_mean, given_std = self._stats(given[values.columns].astype(float), given[self.group])
-                known = given_mean.index.intersection(own_mean.index)
-                own_mean.loc[known], own_std.loc[known] = given_mean.loc[known], given_std.loc[known]
-            mean.iloc[unseen] = own_mean.reindex(groups[unseen]).to_numpy()
-            std.iloc[unseen] = own_std.reindex(groups[unseen]).to_numpy()
-        mean = mean.fillna(self.mean_)
-        # one row, or a constant column within a participant: fall back to the overall std
-        std = std.where(std > 0).fillna(self.std_).replace(0, 1.0)
-        return mean.set_axis(X.index), std.set_axis(X.index)
+        at = self.participant_mean_.index.get_indexer(groups)
+        mean, std = _take(self.participant_mean_, at), _take(self.participant_std_, at)
+        unseen = at < 0
+        if unseen.any() and self.unseen == "own":  # the unseen_rows' statistics, else the rows' own
+            rows = np.flatnonzero(unseen)
+            given = self.unseen_mean_.index.get_indexer(groups[rows])
+            mean[rows], std[rows] = _take(self.unseen_mean_, given), _take(self.unseen_std_, given)
+            rows = rows[given < 0]
+            if len(rows):
+                own_mean, own_std = self._stats(values.iloc[rows], X[self.group].iloc[rows])
+                own = own_mean.index.get_indexer(groups[rows])
+                mean[rows], std[rows] = _take(own_mean, own), _take(own_std, own)
+        mean = np.where(np.isnan(mean), self.mean_.to_numpy(), mean)
+        # one row, or a constant column within a participant: fall back to the overall std (0: 1)
+        std = np.where(std > 0, std, self.std_.to_numpy())
+        return mean, np.where(std == 0, 1.0, std)
 
     def transform(self, X):
         """Return the z-scored feature columns (a DataFrame with the input's index)."""
@@ -133,9 +145,9 @@ class ParticipantScaler(TransformerMixin, BaseEstimator):
             raise ValueError("columns differ from those seen in fit")
         values = X[columns].astype(float)
         mean, std = self._frame_stats(X, values)
-        scaled = (values - mean) / std
-        scaled.loc[:, self.near_constant_.to_numpy()] = 0.0
-        return scaled
+        scaled = (values.to_numpy() - mean) / std
+        scaled[:, self.near_constant_.to_numpy()] = 0.0
+        return pd.DataFrame(scaled, index=X.index, columns=columns)
 
     def get_feature_names_out(self, input_features=None):
         check_is_fitted(self)
