@@ -1,0 +1,47 @@
+"""Time the tests without the notebooks, as ``make test`` runs them (two workers, each
+file on one), and their slowest tests.
+
+    python benchmarks/tests.py         # writes benchmarks/results/tests.json
+
+The speed issue's target for these is two minutes on 2 cores. The file names the commit,
+the wall time, pytest's summary line and the twenty slowest test phases.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def main() -> int:
+    sys.path.insert(0, str(ROOT))
+    from topicutils.profiling import git_commit
+
+    command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadfile", "-m", "not notebooks", "-q",
+               "-p", "no:cacheprovider", "--durations=20"]
+    start = time.perf_counter()
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    slowest = [dict(seconds=float(m.group(1)), phase=m.group(2), test=m.group(3))
+               for m in re.finditer(r"^([\d.]+)s (call|setup|teardown)\s+(\S+)$", run.stdout, re.MULTILINE)]
+    summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
+    report = dict(commit=git_commit(ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
+                  cores=os.cpu_count(), command=" ".join(command[1:]), exit_code=run.returncode,
+                  seconds=round(seconds, 1), summary=summary, slowest=slowest)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "tests.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(f"{summary}; {seconds:.0f} s; written {RESULTS / 'tests.json'}")
+    return run.returncode
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
