@@ -177,3 +177,42 @@ def test_sklearn_recognises_the_sequence_scaler_as_a_transformer_and_an_unfitted
     assert is_classifier(RecurrentClassifier())
     with pytest.raises(NotFittedError):
         RecurrentClassifier().predict(np.zeros((2, 17, 3)))
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_a_member_is_pytorch_s_own_cell_forward_and_backward(cell):
+    """The hand-written unrolling (and its backward pass) computes what ``nn.LSTM``/``nn.GRU``
+    with a dense layer on the last state compute, weights' gradients included."""
+    n_inputs, hidden, gates = 3, 5, {"lstm": 4, "gru": 3}[cell]
+    stack = RecurrentStack(n_inputs, [hidden], 2, cell, [torch.Generator().manual_seed(1)])
+    reference = (torch.nn.LSTM if cell == "lstm" else torch.nn.GRU)(n_inputs, hidden, batch_first=True)
+    with torch.no_grad():
+        reference.weight_ih_l0.copy_(stack.w_input[0].reshape(n_inputs, gates * hidden).T)
+        reference.bias_ih_l0.copy_(stack.b_input[0].reshape(-1))
+        reference.weight_hh_l0.copy_(stack.w_state[0].reshape(hidden, gates * hidden).T)
+        reference.bias_hh_l0.copy_(stack.b_state[0].reshape(-1))
+    x = torch.randn(6, 17, n_inputs, generator=torch.Generator().manual_seed(2))
+    expected = reference(x)[0][:, -1] @ stack.w_output[0] + stack.b_output[0]
+    ours = stack(x[None])[0]
+    torch.testing.assert_close(ours, expected)
+    expected.square().sum().backward()
+    ours.square().sum().backward()
+    torch.testing.assert_close(stack.w_state.grad[0].reshape(hidden, -1).T, reference.weight_hh_l0.grad)
+    torch.testing.assert_close(stack.b_state.grad[0].reshape(-1), reference.bias_hh_l0.grad)
+    torch.testing.assert_close(stack.w_input.grad[0].reshape(n_inputs, -1).T, reference.weight_ih_l0.grad)
+    with torch.no_grad():  # the path without a backward pass gives the same logits
+        torch.testing.assert_close(stack(x[None])[0], ours.detach())
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_the_unrolled_backward_pass_matches_finite_differences_with_recurrent_dropout(cell):
+    from topicutils.recurrent import _Unrolled
+
+    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(0)
+    members, steps, batch, width = 2, 4, 3, 4
+    projected = torch.randn(members, steps, batch, gates, width, dtype=torch.double, generator=generator)
+    w_state = 0.5 * torch.randn(members, width, gates * width, dtype=torch.double, generator=generator)
+    b_state = torch.randn(members, 1, gates * width, dtype=torch.double, generator=generator)
+    mask = dropout_mask((members, batch, width), 0.4, generator).double()
+    inputs = tuple(t.requires_grad_() for t in (projected, w_state, b_state))
+    assert torch.autograd.gradcheck(lambda *args: _Unrolled.apply(*args, mask, cell), inputs)

@@ -7,7 +7,8 @@ inputs and on the recurrent connections. That is Keras' ``dropout`` and
 ``recurrent_dropout``: one mask per sequence, the same at every step (variational
 dropout, Gal & Ghahramani 2016), on the inputs and on the previous hidden state where it
 enters the gates. PyTorch's fused ``nn.LSTM``/``nn.GRU`` have no recurrent dropout, so
-:class:`RecurrentStack` unrolls the 17 steps itself.
+:class:`RecurrentStack` unrolls the 17 steps itself, with a backward pass of its own
+(:class:`_Unrolled`; a test holds both passes equal to ``nn.LSTM``/``nn.GRU``'s).
 
 :class:`RecurrentClassifier` wraps it with ``fit``/``predict``/``predict_proba`` and
 ``random_state``, so the grid search, the runner and pipelines drive it like any other
@@ -107,24 +108,16 @@ class RecurrentStack(nn.Module):
         gates, width = GATES[self.cell], self.width
         if input_mask is not None:
             x = x * input_mask[:, :, None, :]
+        x = x.transpose(1, 2).reshape(m, steps * batch, n_inputs)  # step-major: each step's rows are one block
         w_input = (self.w_input[pick] * gate_units[:, None]).reshape(m, n_inputs, gates * width)
-        projected = torch.bmm(x.reshape(m, batch * steps, n_inputs), w_input).view(m, batch, steps, gates, width)
-        projected = projected + (self.b_input[pick] * gate_units)[:, None, None]  # every step at once
+        projected = torch.baddbmm((self.b_input[pick] * gate_units).reshape(m, 1, gates * width), x, w_input)
+        projected = projected.view(m, steps, batch, gates, width)  # every step's input part at once
         w_state = (self.w_state[pick] * units[:, :, None, None] * gate_units[:, None]).reshape(m, width, gates * width)
-        b_state = (self.b_state[pick] * gate_units)[:, None]
-        h = x.new_zeros(m, batch, width)
-        c = x.new_zeros(m, batch, width)
-        for step in range(steps):
-            gi = projected[:, :, step]
-            gh = torch.bmm(h if state_mask is None else h * state_mask, w_state).view(m, batch, gates, width) + b_state
-            if self.cell == "lstm":
-                i, f, g, o = (gi + gh).unbind(2)
-                c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-                h = torch.sigmoid(o) * torch.tanh(c)
-            else:
-                r = torch.sigmoid(gi[:, :, 0] + gh[:, :, 0])
-                z = torch.sigmoid(gi[:, :, 1] + gh[:, :, 1])
-                h = (1 - z) * torch.tanh(gi[:, :, 2] + r * gh[:, :, 2]) + z * h  # the carried state is not masked
+        b_state = (self.b_state[pick] * gate_units).reshape(m, 1, gates * width)
+        if torch.is_grad_enabled() and not torch.jit.is_tracing():
+            h = _Unrolled.apply(projected, w_state, b_state, state_mask, self.cell)
+        else:
+            h = unroll(projected, w_state, b_state, state_mask, self.cell)[0]
         return torch.bmm(h, self.w_output[pick] * units[:, :, None]) + self.b_output[pick][:, None]
 
     def member(self, k: int) -> RecurrentStack:
@@ -139,6 +132,106 @@ class RecurrentStack(nn.Module):
             one.w_output.copy_(self.w_output[k:k + 1, :h])
             one.b_output.copy_(self.b_output[k:k + 1])
         return one
+
+
+
+def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep: bool = False):
+    """Run a stacked LSTM or GRU layer over every step; return its last state (models,
+    batch, width) and, with ``keep``, what :class:`_Unrolled` needs for the backward pass.
+
+    ``projected`` (models, steps, batch, gates, width) is the input's part of the gates
+    (with its bias), ``w_state`` (models, width, gates·width) and ``b_state`` (models, 1,
+    gates·width) the state's, and ``state_mask`` (models, batch, width) the recurrent
+    dropout mask on the state where it enters the gates (the carried state is not masked).
+    Gate order and equations are PyTorch's (``nn.LSTM``: i, f, g, o; ``nn.GRU``: r, z, n).
+    """
+    m, steps, batch, gates, width = projected.shape
+    h = projected.new_zeros(m, batch, width)
+    c = projected.new_zeros(m, batch, width)
+    kept = {name: [] for name in ("state", "masked", "sig", "tanh", "cell", "nh")}
+    for t in range(steps):
+        masked = h if state_mask is None else h * state_mask
+        if keep:
+            kept["state"].append(h)
+            kept["masked"].append(masked)
+        gi = projected[:, t]
+        if cell == "lstm":
+            pre = torch.baddbmm(gi.reshape(m, batch, gates * width) + b_state, masked, w_state).view(m, batch, gates, width)
+            sig, g = torch.sigmoid(pre), torch.tanh(pre[:, :, 2])
+            if keep:
+                kept["sig"].append(sig)
+                kept["tanh"].append(g)
+                kept["cell"].append(c)
+            c = torch.addcmul(sig[:, :, 1] * c, sig[:, :, 0], g)
+            tc = torch.tanh(c)
+            h = sig[:, :, 3] * tc
+            if keep:
+                kept["nh"].append(tc)  # tanh of the new cell state
+        else:
+            gh = torch.baddbmm(b_state, masked, w_state).view(m, batch, gates, width)
+            rz = torch.sigmoid(gi[:, :, :2] + gh[:, :, :2])
+            n = torch.tanh(torch.addcmul(gi[:, :, 2], rz[:, :, 0], gh[:, :, 2]))
+            if keep:
+                kept["sig"].append(rz)
+                kept["tanh"].append(n)
+                kept["nh"].append(gh[:, :, 2])
+            h = torch.lerp(n, h, rz[:, :, 1])  # (1 − z)·n + z·h
+    return h, kept
+
+
+class _Unrolled(torch.autograd.Function):
+    """:func:`unroll` with a hand-written backward pass through time: about a dozen
+    tensor operations per step, where autograd records some thirty, and the state
+    weights' gradient in one batched product over every step. The batches of these
+    networks are small, so the number of operations, more than their arithmetic, sets a
+    fit's time (``benchmarks/stacked.py`` times it on the book's data)."""
+
+    @staticmethod
+    def forward(ctx, projected, w_state, b_state, state_mask, cell):
+        h, kept = unroll(projected, w_state, b_state, state_mask, cell, keep=True)
+        ctx.cell, ctx.kept, ctx.shape = cell, kept, projected.shape
+        ctx.save_for_backward(w_state, state_mask)
+        return h
+
+    @staticmethod
+    def backward(ctx, dh):
+        w_state, state_mask = ctx.saved_tensors
+        kept, (m, steps, batch, gates, width) = ctx.kept, ctx.shape
+        w_back = w_state.transpose(1, 2)
+        sigmoid_backward, tanh_backward = torch.ops.aten.sigmoid_backward.grad_input, torch.ops.aten.tanh_backward.grad_input
+        d_state = dh.new_empty(ctx.shape)  # the gradient of each step's gates, on the state's side
+        d_new = dh.new_empty(m, steps, batch, width) if ctx.cell == "gru" else None  # GRU: n's, on the input's side
+        dc = torch.zeros_like(dh)
+        for t in reversed(range(steps)):
+            sig, tanh, nh, out = kept["sig"][t], kept["tanh"][t], kept["nh"][t], d_state[:, t]
+            if ctx.cell == "lstm":
+                dc = dc + torch.ops.aten.tanh_backward(dh * sig[:, :, 3], nh)
+                sigmoid_backward(dc * tanh, sig[:, :, 0], grad_input=out[:, :, 0])
+                sigmoid_backward(dc * kept["cell"][t], sig[:, :, 1], grad_input=out[:, :, 1])
+                tanh_backward(dc * sig[:, :, 0], tanh, grad_input=out[:, :, 2])
+                sigmoid_backward(dh * nh, sig[:, :, 3], grad_input=out[:, :, 3])
+                dc = dc * sig[:, :, 1]
+                carried = None
+            else:
+                r, z = sig[:, :, 0], sig[:, :, 1]
+                carried = dh * z
+                dn = tanh_backward(dh - carried, tanh, grad_input=d_new[:, t])
+                sigmoid_backward(dn * nh, r, grad_input=out[:, :, 0])
+                sigmoid_backward(dh * (kept["state"][t] - tanh), z, grad_input=out[:, :, 1])
+                torch.mul(dn, r, out=out[:, :, 2])
+            d_masked = torch.bmm(out.view(m, batch, gates * width), w_back)
+            if state_mask is not None:
+                d_masked = d_masked * state_mask
+            dh = d_masked if carried is None else carried + d_masked
+        d_projected = d_state
+        if d_new is not None:  # GRU: r scales n's state part only
+            d_projected = d_state.clone()
+            d_projected[:, :, :, 2] = d_new
+        d_state = d_state.view(m, steps * batch, gates * width)
+        masked = torch.stack(kept["masked"], 1).view(m, steps * batch, width)
+        d_w_state = torch.bmm(masked.transpose(1, 2), d_state)
+        d_b_state = d_state.sum(1, keepdim=True)
+        return d_projected, d_w_state, d_b_state, None, None
 
 
 class VariationalRecurrent(nn.Module):

@@ -58,8 +58,14 @@ class _MaskedAdam:
         steps = self.steps[members]
         step_size = self.learning_rates[members] / (1 - beta1 ** steps)
         root_correction = (1 - beta2 ** steps).sqrt()
+        every = len(members) == len(self.steps)  # every member, in order: step in place, no copies
         for p, first, second in zip(self.params, self.first, self.second):
             shape = (-1,) + (1,) * (p.dim() - 1)
+            if every:
+                first.lerp_(p.grad, 1 - beta1)
+                second.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
+                p -= step_size.view(shape) * first / (second.sqrt() / root_correction.view(shape) + self.eps)
+                continue
             grad = p.grad[members]
             m = first[members].lerp_(grad, 1 - beta1)
             v = second[members].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
@@ -195,6 +201,8 @@ def fit_together(estimators, datasets, progress: bool = False):
         for step in range(plan.n_batches.max().item()):
             active = torch.nonzero(plan.n_batches > step).flatten()
             members = ids[active]
+            if len(active) == len(running):  # a slice reads the plan without copying it
+                active = slice(None)
             index = plan.index[active, step]
             masks = (None, None) if plan.input_mask is None else (plan.input_mask[active, step], plan.state_mask[active, step])
             logits = stack(all_x[index], *masks, members=None if len(members) == m else members)
