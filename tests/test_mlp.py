@@ -52,6 +52,20 @@ def test_a_member_learns_in_a_stack_as_it_would_alone():
         np.testing.assert_allclose(fitted.predict_proba(X), alone.predict_proba(X), atol=1e-5)
 
 
+def test_members_with_fewer_inputs_learn_beside_wider_ones_as_alone():
+    X, y = _data()
+    narrow = X[:, :3]  # a member of another feature set, in the same stack
+    data = [(X[:300], y[:300], X[300:], y[300:]), (narrow[:300], y[:300], narrow[300:], y[300:])]
+    make = lambda seed: StackableMLPClassifier(hidden_layer_sizes=(8,), batch_size=16, max_epochs=5,
+                                               patience=99, random_state=seed)
+    wide, small = fit_together([make(0), make(1)], data)
+    alone = fit_together([make(1)], [data[1]])[0]
+    assert small.n_features_in_ == 3 and small.module_.weights[0].shape == (1, 3, 8)
+    np.testing.assert_allclose(small.predict_proba(narrow), alone.predict_proba(narrow), atol=1e-5)
+    with pytest.raises(ValueError, match="features"):
+        small.predict(X)
+
+
 def test_the_l2_penalty_shrinks_the_weights():
     X, y = _data()
     norm = lambda m: sum(float((w.detach() ** 2).sum()) for w in m.module_.weights)

@@ -118,6 +118,17 @@ def test_a_member_learns_in_a_stack_as_it_would_alone():
         assert [h["val_loss"] for h in member.history_] == pytest.approx([h["val_loss"] for h in alone.history_], abs=1e-4)
 
 
+def test_members_with_fewer_signals_learn_beside_wider_ones_as_alone():
+    data = _three_datasets()
+    narrow = [(d[0][:, :, :2], d[1], d[2][:, :, :2], d[3]) for d in data]  # another feature set's members
+    make = lambda seed: RecurrentClassifier(hidden_size=8, batch_size=16, max_epochs=4, patience=99, random_state=seed)
+    together = fit_together([make(k) for k in range(6)], data + narrow)
+    for k, (d, member) in enumerate(zip(data + narrow, together)):
+        alone = fit_together([make(k)], [d])[0]
+        assert member.n_features_in_ == d[0].shape[-1] == member.module_.stack.w_input.shape[1]
+        np.testing.assert_allclose(member.predict_proba(d[2]), alone.predict_proba(d[2]), atol=1e-4)
+
+
 def test_members_stop_early_each_on_its_own_validation_rows():
     values, y = _planted(n=150)
     noise = np.random.default_rng(3).permutation(y[-50:])  # validation labels without signal: stops early

@@ -83,18 +83,24 @@ def test_searches_fitted_together_come_out_as_fitted_alone():
         np.testing.assert_allclose(search.cv_results_["mean_test_score"], fitted.cv_results_["mean_test_score"], atol=1e-9)
 
 
-def test_the_runner_trains_every_split_of_a_sequence_model_at_once(monkeypatch):
-    calls = []
-    original = search_module.fit_searches
+def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_once(monkeypatch):
+    calls, stacks = [], []
+    original, original_stack = search_module.fit_searches, search_module.fit_together
 
     def spy(searches, data, **kwargs):
         calls.append(len(searches))
         return original(searches, data, **kwargs)
 
+    def stack_spy(estimators, datasets, progress=False):
+        stacks.append(sorted({d[0].shape[-1] for d in datasets}))
+        return original_stack(estimators, datasets, progress)
+
     monkeypatch.setattr("topicutils.experiments.fit_searches", spy)
-    cells = grid(["all"], ["GRU"], range(2), tasks=("step1", "step2"))
+    monkeypatch.setattr("topicutils.search.fit_together", stack_spy)
+    cells = grid(["all"], ["GRU"], range(2), tasks=("step1",), features=("all", "acoustic"))
     together = _runner(use_cache=False).run(cells, progress=False)
-    assert calls == [4]  # two splits × two tasks, one call
+    assert calls == [4]  # two splits × two feature sets, one call
+    assert len(stacks) == 1 and len(stacks[0]) == 2  # one stack (one setting), members of both input widths
     one_by_one = pd.concat([_runner(use_cache=False).run_cell(c) for c in cells], ignore_index=True)
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
 

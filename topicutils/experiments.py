@@ -421,8 +421,8 @@ class ExperimentRunner:
     def search_stacked(self, cells: list[Cell], progress: bool = True) -> None:
         """Grid-search the torch networks (LSTM, GRU, MLP) of ``cells`` (every task of each), training all
         their fits together (:func:`topicutils.search.fit_searches`); :meth:`fitted`
-        then reads the results. The fits of all cells with one model, group and feature
-        set share stacks, so passing the cells of every seed at once is fastest."""
+        then reads the results. The fits of all cells with one model and group share stacks
+        (whatever their feature sets), so passing the cells of every seed at once is fastest."""
         searches, data, keys = [], [], []
         for cell in cells:
             spec = model(cell.model)
@@ -531,7 +531,7 @@ class ExperimentRunner:
         ``unseen`` setting, or of the one given (``"both"``: every row, column ``unseen``).
 
         Cells not cached yet are computed in batches (:mod:`topicutils.backends`): the
-        cells of one torch network (LSTM, GRU, MLP), group and feature set together (the
+        cells of one torch network (LSTM, GRU, MLP) and group together (the
         fits of all their splits trained at once as stacked networks), each other cell on
         its own, after the feature selections they need. With a Dask ``client`` every
         batch goes to the cluster; otherwise the stacked batches run here (their stacks
@@ -542,7 +542,7 @@ class ExperimentRunner:
         stacked, classic = defaultdict(list), []
         for c in todo:
             if model(c.model).stacked:
-                stacked[(c.group, c.model, c.features)].append(c)
+                stacked[(c.group, c.model)].append(c)  # every feature set in one stack: they differ in inputs only
             else:
                 classic.append([c])
         if progress and unique:

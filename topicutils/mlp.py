@@ -28,12 +28,15 @@ def to_matrix(X) -> torch.Tensor:
 
 
 class MLPStack(nn.Module):
-    """Several MLPs of the same layer sizes stacked on a leading *member* axis, each
-    initialised from its own generator as scikit-learn initialises its MLP."""
+    """Several MLPs of the same hidden layers stacked on a leading *member* axis, each
+    initialised from its own generator as scikit-learn initialises its MLP. Members may
+    have fewer inputs than ``n_inputs`` (``input_widths``): their first layer's weights on
+    the inputs they lack start at zero and, as those inputs are zero, stay so."""
 
     width = 0  # no recurrent state: topicutils.stacked draws no state masks
 
-    def __init__(self, n_inputs: int, hidden_layer_sizes, n_classes: int, alphas, generators=None):
+    def __init__(self, n_inputs: int, hidden_layer_sizes, n_classes: int, alphas, generators=None,
+                 input_widths=None):
         super().__init__()
         sizes = [n_inputs, *[int(h) for h in hidden_layer_sizes], n_classes]
         m = len(alphas)
@@ -42,11 +45,13 @@ class MLPStack(nn.Module):
         self.weights = nn.ParameterList(nn.Parameter(torch.zeros(m, a, b)) for a, b in zip(sizes, sizes[1:]))
         self.biases = nn.ParameterList(nn.Parameter(torch.zeros(m, b)) for b in sizes[1:])
         generators = generators or [None] * m
+        self.input_widths = [int(w) for w in input_widths] if input_widths is not None else [n_inputs] * m
         with torch.no_grad():
-            for k, generator in enumerate(generators):
-                for w, b in zip(self.weights, self.biases):
-                    bound = (6 / (w.shape[1] + w.shape[2])) ** 0.5
-                    w[k].uniform_(-bound, bound, generator=generator)
+            for k, (generator, own) in enumerate(zip(generators, self.input_widths)):
+                for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+                    rows = own if i == 0 else w.shape[1]
+                    bound = (6 / (rows + w.shape[2])) ** 0.5
+                    w[k, :rows].uniform_(-bound, bound, generator=generator)
                     b[k].uniform_(-bound, bound, generator=generator)
 
     def forward(self, x: torch.Tensor, input_mask=None, state_mask=None, members=None) -> torch.Tensor:
@@ -66,10 +71,12 @@ class MLPStack(nn.Module):
         return 0.5 * self.alphas[pick] * sum((w[pick] ** 2).sum(dim=(1, 2)) for w in self.weights)
 
     def member(self, k: int) -> MLPStack:
-        """A stack of one: a copy of member ``k``."""
-        one = MLPStack(self.n_inputs, self.hidden_layer_sizes, self.n_classes, self.alphas[k:k + 1])
+        """A stack of one: a copy of member ``k``, at its own inputs."""
+        own = self.input_widths[k]
+        one = MLPStack(own, self.hidden_layer_sizes, self.n_classes, self.alphas[k:k + 1])
         with torch.no_grad():
-            for mine, theirs in zip([*one.weights, *one.biases], [*self.weights, *self.biases]):
+            one.weights[0].copy_(self.weights[0][k:k + 1, :own])
+            for mine, theirs in zip([*one.weights[1:], *one.biases], [*self.weights[1:], *self.biases]):
                 mine.copy_(theirs[k:k + 1])
         return one
 
@@ -129,8 +136,9 @@ class StackableMLPClassifier(StackableClassifier):
         return 0.0, 0.0, 0
 
     @staticmethod
-    def _new_stack(estimators, n_inputs: int, n_classes: int, generators) -> MLPStack:
-        return MLPStack(n_inputs, estimators[0].hidden_layer_sizes, n_classes, [e.alpha for e in estimators], generators)
+    def _new_stack(estimators, widths, n_classes: int, generators) -> MLPStack:
+        return MLPStack(max(widths), estimators[0].hidden_layer_sizes, n_classes, [e.alpha for e in estimators],
+                        generators, widths)
 
     def _keep(self, member: MLPStack, n_inputs: int, n_classes: int) -> None:
         self.module_ = member.eval()

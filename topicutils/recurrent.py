@@ -62,11 +62,15 @@ class RecurrentStack(nn.Module):
 
     The members may differ in hidden size: their weights are padded to the largest and
     the padded units are masked to zero in every call, so they stay zero and get no
-    gradient. Each member is initialised as :class:`torch.nn.Linear` would be (uniform in
-    ±1/√fan-in), from its own generator, so a member does not depend on its neighbours.
+    gradient. They may differ in inputs too (``input_widths``, each at most ``n_inputs``):
+    a member's weights on the inputs it lacks start at zero and, as those inputs are zero,
+    stay so. Each member is initialised as :class:`torch.nn.Linear` would be (uniform in
+    ±1/√fan-in) at its own sizes, from its own generator, so a member does not depend on
+    its neighbours.
     """
 
-    def __init__(self, n_inputs: int, hidden_sizes, n_classes: int, cell: str = "gru", generators=None):
+    def __init__(self, n_inputs: int, hidden_sizes, n_classes: int, cell: str = "gru", generators=None,
+                 input_widths=None):
         super().__init__()
         if cell not in GATES:
             raise ValueError(f"cell must be 'lstm' or 'gru', not {cell!r}")
@@ -80,10 +84,13 @@ class RecurrentStack(nn.Module):
         self.w_output = nn.Parameter(torch.zeros(m, width, n_classes))
         self.b_output = nn.Parameter(torch.zeros(m, n_classes))
         generators = generators or [None] * m
+        self.input_widths = [int(w) for w in input_widths] if input_widths is not None else [n_inputs] * m
+        if max(self.input_widths) > n_inputs:
+            raise ValueError(f"input widths {self.input_widths} exceed the stack's {n_inputs} inputs")
         with torch.no_grad():
-            for k, (h, generator) in enumerate(zip(self.hidden_sizes, generators)):
-                self.w_input[k, :, :, :h] = _uniform((n_inputs, gates, h), n_inputs ** -0.5, generator)
-                self.b_input[k, :, :h] = _uniform((gates, h), n_inputs ** -0.5, generator)
+            for k, (h, generator, own) in enumerate(zip(self.hidden_sizes, generators, self.input_widths)):
+                self.w_input[k, :own, :, :h] = _uniform((own, gates, h), own ** -0.5, generator)
+                self.b_input[k, :, :h] = _uniform((gates, h), own ** -0.5, generator)
                 self.w_state[k, :h, :, :h] = _uniform((h, gates, h), h ** -0.5, generator)
                 self.b_state[k, :, :h] = _uniform((gates, h), h ** -0.5, generator)
                 self.w_output[k, :h] = _uniform((h, n_classes), h ** -0.5, generator)
@@ -121,11 +128,11 @@ class RecurrentStack(nn.Module):
         return torch.bmm(h, self.w_output[pick] * units[:, :, None]) + self.b_output[pick][:, None]
 
     def member(self, k: int) -> RecurrentStack:
-        """A stack of one: a copy of member ``k`` at its own hidden size."""
-        h = self.hidden_sizes[k]
-        one = RecurrentStack(self.n_inputs, [h], self.n_classes, self.cell)
+        """A stack of one: a copy of member ``k`` at its own hidden size and inputs."""
+        h, own = self.hidden_sizes[k], self.input_widths[k]
+        one = RecurrentStack(own, [h], self.n_classes, self.cell)
         with torch.no_grad():
-            one.w_input.copy_(self.w_input[k:k + 1, :, :, :h])
+            one.w_input.copy_(self.w_input[k:k + 1, :own, :, :h])
             one.b_input.copy_(self.b_input[k:k + 1, :, :h])
             one.w_state.copy_(self.w_state[k:k + 1, :h, :, :h])
             one.b_state.copy_(self.b_state[k:k + 1, :, :h])
@@ -313,8 +320,9 @@ class RecurrentClassifier(StackableClassifier):
         return self.dropout, self.recurrent_dropout, self.hidden_size
 
     @staticmethod
-    def _new_stack(estimators, n_inputs: int, n_classes: int, generators) -> RecurrentStack:
-        return RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, estimators[0].cell, generators)
+    def _new_stack(estimators, widths, n_classes: int, generators) -> RecurrentStack:
+        return RecurrentStack(max(widths), [e.hidden_size for e in estimators], n_classes, estimators[0].cell,
+                              generators, widths)
 
     def _keep(self, member: RecurrentStack, n_inputs: int, n_classes: int) -> None:
         self.module_ = VariationalRecurrent(n_inputs, self.hidden_size, n_classes, self.cell, stack=member).eval()

@@ -160,10 +160,9 @@ def _trainings(jobs) -> list[tuple]:
     groups = defaultdict(list)
     for j, (estimator, data) in enumerate(jobs):
         if hasattr(estimator, "_new_stack"):
-            X_fit, y_fit = data[:2]
-            shape = (X_fit.shape[-1], len(np.unique(y_fit)))  # members of a stack share inputs and classes
+            n_classes = len(np.unique(data[1]))  # members of a stack share their classes (not their inputs)
             settings = (repr(estimator.get_params()[p]) for p in estimator.stack_by)
-            key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, *shape)
+            key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, n_classes)
         elif isinstance(estimator, RandomForestClassifier):
             others = {k: v for k, v in estimator.get_params().items() if k != "n_estimators"}
             key = (fit_forests, id(data), repr(sorted(others.items())))

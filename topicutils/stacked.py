@@ -6,11 +6,14 @@ leading member axis), each member with its own data, seed, batches, dropout mask
 optimiser state and early stopping on its own validation rows, so that it learns as it
 would alone. The estimators it trains (:class:`topicutils.recurrent.RecurrentClassifier`,
 :class:`topicutils.mlp.StackableMLPClassifier`) say how through a few hooks:
-``_inputs(X)`` (rows as a tensor), ``_new_stack(estimators, n_inputs, n_classes,
-generators)`` (a module whose ``forward(x, input_mask, state_mask, members)`` returns
-logits (members, batch, classes), with ``member(k)`` and ``width``), ``_dropout()``
+``_inputs(X)`` (rows as a tensor), ``_new_stack(estimators, widths, n_classes,
+generators)`` (a module over inputs as wide as the widest member's, each member initialised
+at its own ``widths[k]``, whose ``forward(x, input_mask, state_mask, members)`` returns
+logits (members, batch, classes), with ``member(k)`` at its own width and ``width``), ``_dropout()``
 (input rate, state rate, state units), ``_stack_key()`` (what members must share) and
-``_keep(member, n_inputs, n_classes)`` (keep the trained member). :class:`StackableClassifier`
+``_keep(member, n_inputs, n_classes)`` (keep the trained member). Members with fewer
+inputs than the widest get zero columns: their weights on these get no gradient and stay
+zero, so a member learns as it would alone whatever its neighbours' inputs. :class:`StackableClassifier`
 gives them ``fit``, ``predict_proba`` and ``predict`` from one more hook, ``_forward(inputs)``
 (the fitted network's logits).
 """
@@ -82,6 +85,11 @@ def _padded(tensors, width: int | None = None) -> torch.Tensor:
     return out
 
 
+def _widened(tensors, width: int) -> list[torch.Tensor]:
+    """The tensors with zero columns appended to their last axis, up to ``width``."""
+    return [t if t.shape[-1] == width else nn.functional.pad(t, (0, width - t.shape[-1])) for t in tensors]
+
+
 class _EpochPlan(NamedTuple):
     """Every mini-batch of one epoch for the members of a stack, on padded axes
     (members, batches, rows): rows to read, loss weights, valid counts, dropout masks."""
@@ -94,18 +102,18 @@ class _EpochPlan(NamedTuple):
     state_mask: torch.Tensor | None  # (members, batches, rows, width)
 
 
-def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: int) -> _EpochPlan:
-    """Shuffle each member's rows and draw its dropout masks (one per sequence) for a whole
-    epoch from its own generator, so that no per-batch work is left to Python loops and a
-    member's draws do not depend on the other members."""
+def _epoch_plan(estimators, sizes, offsets, generators, widths, width: int) -> _EpochPlan:
+    """Shuffle each member's rows and draw its dropout masks (one per sequence, on its own
+    ``widths[k]`` inputs) for a whole epoch from its own generator, so that no per-batch work
+    is left to Python loops and a member's draws do not depend on the other members."""
     n_batches = [-(-n // e.batch_size) for e, n in zip(estimators, sizes)]
     m, most, rows = len(estimators), max(n_batches), max(e.batch_size for e in estimators)
     index = torch.zeros(m, most, rows, dtype=torch.long)
     weight, count = torch.zeros(m, most, rows), torch.zeros(m, most)
     masked = any(rate > 0 for e in estimators for rate in e._dropout()[:2])
-    input_mask = torch.zeros(m, most, rows, n_inputs) if masked else None
+    input_mask = torch.zeros(m, most, rows, max(widths)) if masked else None
     state_mask = torch.ones(m, most, rows, width) if masked else None
-    for j, (e, n, offset, generator) in enumerate(zip(estimators, sizes, offsets, generators)):
+    for j, (e, n, offset, generator, n_inputs) in enumerate(zip(estimators, sizes, offsets, generators, widths)):
         order = torch.randperm(n, generator=generator)
         input_rate, state_rate, state_units = e._dropout()
         masks = (dropout_mask((n, n_inputs), input_rate, generator), dropout_mask((n, state_units), state_rate, generator))
@@ -115,7 +123,7 @@ def _epoch_plan(estimators, sizes, offsets, generators, n_inputs: int, width: in
         count[j, :n_batches[j]] = torch.bincount(batch, minlength=n_batches[j]).float()
         weight[j, batch, position] = 1 / count[j, batch]
         if masked:
-            input_mask[j, batch, position] = masks[0]
+            input_mask[j, batch, position, :n_inputs] = masks[0]
             state_mask[j, batch, position, :state_units] = masks[1]
     return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
 
@@ -144,11 +152,12 @@ def fit_together(estimators, datasets, progress: bool = False):
     network; return the estimators, fitted.
 
     ``datasets[k]`` is ``(X, y, X_val, y_val)`` for ``estimators[k]``. Each member keeps
-    its own settings (sizes, dropout, learning rate, epochs, patience, seed), batches,
-    dropout masks and early stopping on its validation rows, so a member learns as it
-    would alone (up to floating-point rounding); stacking only saves the per-batch
+    its own settings (sizes, dropout, learning rate, epochs, patience, seed), inputs,
+    batches, dropout masks and early stopping on its validation rows, so a member learns
+    as it would alone (up to floating-point rounding); stacking only saves the per-batch
     overhead that dominates such small networks on a CPU. All must be of one class and
-    share its ``_stack_key()``, the number of classes and the inputs.
+    share its ``_stack_key()`` and the number of classes; they may differ in their number
+    of inputs (features, or signals per step).
     """
     if len({(type(e), e._stack_key()) for e in estimators}) != 1:
         raise ValueError(f"estimators fitted together must be of one kind and share {estimators[0]._stack_key.__doc__}")
@@ -173,10 +182,13 @@ def fit_together(estimators, datasets, progress: bool = False):
         val_x.append(e._inputs(X_val))
         val_y.append(torch.as_tensor(np.searchsorted(e.classes_, np.asarray(y_val)), dtype=torch.long))
     n_classes = {len(e.classes_) for e in estimators}
-    if len(n_classes) != 1 or len({x.shape[-1] for x in train_x + val_x}) != 1:
-        raise ValueError("estimators fitted together must see the same number of classes and of inputs")
-    n_classes, n_inputs = n_classes.pop(), train_x[0].shape[-1]
-    stack = type(first)._new_stack(estimators, n_inputs, n_classes, generators)
+    widths = [x.shape[-1] for x in train_x]
+    if len(n_classes) != 1 or any(v.shape[-1] != w for v, w in zip(val_x, widths)):
+        raise ValueError("estimators fitted together must see the same number of classes, and each its "
+                         "own number of inputs in its training and validation rows")
+    n_classes, n_inputs = n_classes.pop(), max(widths)
+    train_x, val_x = _widened(train_x, n_inputs), _widened(val_x, n_inputs)
+    stack = type(first)._new_stack(estimators, widths, n_classes, generators)
     optimiser = _MaskedAdam(stack.parameters(), torch.tensor([float(e.learning_rate) for e in estimators]))
 
     offsets = np.cumsum([0] + [len(x) for x in train_x])
@@ -195,7 +207,7 @@ def fit_together(estimators, datasets, progress: bool = False):
             break
         stack.train()
         plan = _epoch_plan([estimators[k] for k in running], [len(train_x[k]) for k in running],
-                           [int(offsets[k]) for k in running], [generators[k] for k in running], n_inputs, stack.width)
+                           [int(offsets[k]) for k in running], [generators[k] for k in running], [widths[k] for k in running], stack.width)
         train_loss = np.zeros(m)
         ids = torch.tensor(running)
         for step in range(plan.n_batches.max().item()):
@@ -243,7 +255,7 @@ def fit_together(estimators, datasets, progress: bool = False):
         for saved, p in zip(best, stack.parameters()):
             p.copy_(saved)
     for k, e in enumerate(estimators):
-        e._keep(stack.member(k), n_inputs, n_classes)
+        e._keep(stack.member(k), widths[k], n_classes)
         e.history_, e.n_epochs_ = histories[k], len(histories[k])
     return estimators
 
