@@ -126,7 +126,8 @@ def test_an_extracted_folder_reads_back_as_the_dataset_does(recording, tmp_path)
     assert again.returncode == 2 and "exists" in again.stderr  # never overwritten
 
 
-def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data, tmp_path):
+def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data, tmp_path, capsys):
+    from topicutils import cli
     from topicutils.dataset import PAPER_VARIANT
     from topicutils.moderator import train_moderator
 
@@ -148,12 +149,13 @@ def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data
                               capture_output=True, text=True)
     assert replayed.returncode == 0, replayed.stderr
     assert json.loads(replayed.stdout.split("model: ")[1].splitlines()[0])["utterances"] == 6
-    missing = subprocess.run(command + ["replay", "lab-03", "--data", str(tmp_path / "lab-data"), "--model", str(saved)],
-                             capture_output=True, text=True)
-    assert missing.returncode == 2 and "lab-03" in missing.stderr and "lab-data" in missing.stderr
-    paper = subprocess.run(command + ["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--variant", "paper",
-                                      "--model", str(saved)], capture_output=True, text=True)
-    assert paper.returncode == 2 and paper.stderr.startswith("error: exclude_sessions names")  # no traceback
+    # the errors, in this process (the command's own start-up is proven above)
+    assert cli.main(["replay", "lab-03", "--data", str(tmp_path / "lab-data"), "--model", str(saved)]) == 2
+    missing = capsys.readouterr().err
+    assert "lab-03" in missing and "lab-data" in missing
+    assert cli.main(["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--variant", "paper",
+                     "--model", str(saved)]) == 2
+    assert capsys.readouterr().err.startswith("error: exclude_sessions names")  # a message, no traceback
 
 
 def test_bad_recordings_get_clear_errors(recording, tmp_path):

@@ -121,10 +121,13 @@ def test_a_member_learns_in_a_stack_as_it_would_alone():
 def test_members_with_fewer_signals_learn_beside_wider_ones_as_alone():
     data = _three_datasets()
     narrow = [(d[0][:, :, :2], d[1], d[2][:, :, :2], d[3]) for d in data]  # another feature set's members
-    make = lambda seed: RecurrentClassifier(hidden_size=8, batch_size=16, max_epochs=4, patience=99, random_state=seed)
+    # the wide members stop first: the narrow ones go on alone in a stack of the wide's inputs
+    make = lambda seed: RecurrentClassifier(hidden_size=8, batch_size=16, max_epochs=2 if seed < 3 else 4,
+                                            patience=99, random_state=seed)
     together = fit_together([make(k) for k in range(6)], data + narrow)
     for k, (d, member) in enumerate(zip(data + narrow, together)):
         alone = fit_together([make(k)], [d])[0]
+        assert member.n_epochs_ == alone.n_epochs_ == (2 if k < 3 else 4)
         assert member.n_features_in_ == d[0].shape[-1] == member.module_.stack.w_input.shape[1]
         np.testing.assert_allclose(member.predict_proba(d[2]), alone.predict_proba(d[2]), atol=1e-4)
 

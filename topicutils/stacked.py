@@ -102,28 +102,29 @@ class _EpochPlan(NamedTuple):
     state_mask: torch.Tensor | None  # (members, batches, rows, width)
 
 
-def _epoch_plan(estimators, sizes, offsets, generators, widths, width: int) -> _EpochPlan:
+def _epoch_plan(estimators, sizes, offsets, generators, widths, n_inputs: int, width: int) -> _EpochPlan:
     """Shuffle each member's rows and draw its dropout masks (one per sequence, on its own
-    ``widths[k]`` inputs) for a whole epoch from its own generator, so that no per-batch work
-    is left to Python loops and a member's draws do not depend on the other members."""
+    ``widths[k]`` of the stack's ``n_inputs``) for a whole epoch from its own generator, so
+    that no per-batch work is left to Python loops and a member's draws do not depend on
+    the other members."""
     n_batches = [-(-n // e.batch_size) for e, n in zip(estimators, sizes)]
     m, most, rows = len(estimators), max(n_batches), max(e.batch_size for e in estimators)
     index = torch.zeros(m, most, rows, dtype=torch.long)
     weight, count = torch.zeros(m, most, rows), torch.zeros(m, most)
     masked = any(rate > 0 for e in estimators for rate in e._dropout()[:2])
-    input_mask = torch.zeros(m, most, rows, max(widths)) if masked else None
+    input_mask = torch.zeros(m, most, rows, n_inputs) if masked else None
     state_mask = torch.ones(m, most, rows, width) if masked else None
-    for j, (e, n, offset, generator, n_inputs) in enumerate(zip(estimators, sizes, offsets, generators, widths)):
+    for j, (e, n, offset, generator, own) in enumerate(zip(estimators, sizes, offsets, generators, widths)):
         order = torch.randperm(n, generator=generator)
         input_rate, state_rate, state_units = e._dropout()
-        masks = (dropout_mask((n, n_inputs), input_rate, generator), dropout_mask((n, state_units), state_rate, generator))
+        masks = (dropout_mask((n, own), input_rate, generator), dropout_mask((n, state_units), state_rate, generator))
         batch, position = torch.arange(n) // e.batch_size, torch.arange(n) % e.batch_size
         index[j] = offset
         index[j, batch, position] = order + offset
         count[j, :n_batches[j]] = torch.bincount(batch, minlength=n_batches[j]).float()
         weight[j, batch, position] = 1 / count[j, batch]
         if masked:
-            input_mask[j, batch, position, :n_inputs] = masks[0]
+            input_mask[j, batch, position, :own] = masks[0]
             state_mask[j, batch, position, :state_units] = masks[1]
     return _EpochPlan(torch.tensor(n_batches), index, weight, count, input_mask, state_mask)
 
@@ -207,7 +208,7 @@ def fit_together(estimators, datasets, progress: bool = False):
             break
         stack.train()
         plan = _epoch_plan([estimators[k] for k in running], [len(train_x[k]) for k in running],
-                           [int(offsets[k]) for k in running], [generators[k] for k in running], [widths[k] for k in running], stack.width)
+                           [int(offsets[k]) for k in running], [generators[k] for k in running], [widths[k] for k in running], n_inputs, stack.width)
         train_loss = np.zeros(m)
         ids = torch.tensor(running)
         for step in range(plan.n_batches.max().item()):
