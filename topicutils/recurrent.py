@@ -159,8 +159,9 @@ def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep
     for t in range(steps):
         masked = h if state_mask is None else h * state_mask
         if keep:
-            kept["state"].append(h)
             kept["masked"].append(masked)
+            if cell == "gru":  # its backward pass reads the state it carried in
+                kept["state"].append(h)
         gi = projected[:, t]
         if cell == "lstm":
             pre = torch.baddbmm(gi.reshape(m, batch, gates * width) + b_state, masked, w_state).view(m, batch, gates, width)
