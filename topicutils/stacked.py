@@ -61,19 +61,16 @@ class _MaskedAdam:
         steps = self.steps[members]
         step_size = self.learning_rates[members] / (1 - beta1 ** steps)
         root_correction = (1 - beta2 ** steps).sqrt()
-        every = len(members) == len(self.steps)  # every member, in order: step in place, no copies
+        every = len(members) == len(self.steps)  # every member, in order: views, stepped in place
+        pick = slice(None) if every else members
         for p, first, second in zip(self.params, self.first, self.second):
             shape = (-1,) + (1,) * (p.dim() - 1)
-            if every:
-                first.lerp_(p.grad, 1 - beta1)
-                second.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
-                p -= step_size.view(shape) * first / (second.sqrt() / root_correction.view(shape) + self.eps)
-                continue
-            grad = p.grad[members]
-            m = first[members].lerp_(grad, 1 - beta1)
-            v = second[members].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-            first[members], second[members] = m, v
-            p[members] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
+            grad = p.grad[pick]
+            m = first[pick].lerp_(grad, 1 - beta1)
+            v = second[pick].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            if not every:  # indexing copied them: write them back
+                first[members], second[members] = m, v
+            p[pick] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
 
 
 def _padded(tensors, width: int | None = None) -> torch.Tensor:
