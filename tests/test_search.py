@@ -92,16 +92,18 @@ def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_on
         return original(searches, data, **kwargs)
 
     def stack_spy(estimators, datasets, progress=False):
-        stacks.append(sorted({d[0].shape[-1] for d in datasets}))
+        stacks.append((sorted({d[0].shape[-1] for d in datasets}), sorted({e.hidden_size for e in estimators})))
         return original_stack(estimators, datasets, progress)
 
     monkeypatch.setattr("topicutils.experiments.fit_searches", spy)
     monkeypatch.setattr("topicutils.search.fit_together", stack_spy)
     cells = grid(["all"], ["GRU"], range(2), tasks=("step1",), features=("all", "acoustic"))
-    together = _runner(use_cache=False).run(cells, progress=False)
+    widths = {"GRU": {"hidden_size": [4, 8], "max_epochs": [3], "batch_size": [32]}}
+    together = _runner(use_cache=False, grids=widths).run(cells, progress=False)
     assert calls == [4]  # two splits × two feature sets, one call
-    assert len(stacks) == 1 and len(stacks[0]) == 2  # one stack (one setting), members of both input widths
-    one_by_one = pd.concat([_runner(use_cache=False).run_cell(c) for c in cells], ignore_index=True)
+    [(inputs, hidden)] = stacks  # one stack (one batch size): members of both input widths and both state widths
+    assert len(inputs) == 2 and hidden == [4, 8]
+    one_by_one = pd.concat([_runner(use_cache=False, grids=widths).run_cell(c) for c in cells], ignore_index=True)
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
 
 

@@ -304,8 +304,11 @@ class RecurrentClassifier(StackableClassifier):
         self.threads = threads
 
     # -- how topicutils.stacked.fit_together trains it ---------------------------------
-    #: Settings of the fits trained in one stack: members that share them waste no padding.
-    stack_by = ("batch_size", "hidden_size")
+    #: Settings whose fits go in separate stacks (topicutils.search). Not the hidden size:
+    #: a stack pads its members' states to the widest, and the 17 steps' small operations,
+    #: more than their arithmetic, set the time, so one stack of every width is faster than
+    #: one per width (``benchmarks/stacked.py --stack-by`` compares them).
+    stack_by = ("batch_size",)
 
     def _stack_key(self):
         """cell and n_steps"""

@@ -174,7 +174,7 @@ def _trainings(jobs) -> list[tuple]:
         first = jobs[members[0]][0]
         rows = sum(len(jobs[j][1][0]) for j in members)
         if function is fit_together:  # batches per epoch, then width
-            return rows / first.batch_size * (getattr(first, "hidden_size", 0) + 8)
+            return rows / first.batch_size * (max(getattr(jobs[j][0], "hidden_size", 0) for j in members) + 8)
         if function is fit_forests:
             return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
         return rows
