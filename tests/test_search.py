@@ -101,8 +101,9 @@ def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_on
     widths = {"GRU": {"hidden_size": [4, 8], "max_epochs": [3], "batch_size": [32]}}
     together = _runner(use_cache=False, grids=widths).run(cells, progress=False)
     assert calls == [4]  # two splits × two feature sets, one call
-    [(inputs, hidden)] = stacks  # one stack (one batch size): members of both input widths and both state widths
-    assert len(inputs) == 2 and hidden == [4, 8]
+    # one stack per hidden size (padding costs more than it saves at the book's sizes: benchmarks/widths.py),
+    # each with the members of both feature sets
+    assert sorted(hidden for _, hidden in stacks) == [[4], [8]] and all(len(inputs) == 2 for inputs, _ in stacks)
     one_by_one = pd.concat([_runner(use_cache=False, grids=widths).run_cell(c) for c in cells], ignore_index=True)
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
 

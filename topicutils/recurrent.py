@@ -304,11 +304,10 @@ class RecurrentClassifier(StackableClassifier):
         self.threads = threads
 
     # -- how topicutils.stacked.fit_together trains it ---------------------------------
-    #: Settings whose fits go in separate stacks (topicutils.search). Not the hidden size:
-    #: a stack pads its members' states to the widest, and the 17 steps' small operations,
-    #: more than their arithmetic, set the time, so one stack of every width is faster than
-    #: one per width (``benchmarks/stacked.py --stack-by`` compares them).
-    stack_by = ("batch_size",)
+    #: Settings whose fits go in separate stacks (topicutils.search). A stack could pad
+    #: members of every hidden size to the widest, but past about 15 members per width the
+    #: padded arithmetic costs more than the fewer operations save (``benchmarks/widths.py``).
+    stack_by = ("batch_size", "hidden_size")
 
     def _stack_key(self):
         """cell and n_steps"""
