@@ -99,6 +99,8 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, help="a cache folder to keep and reuse (default: an empty one)")
     parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
     args = parser.parse_args()
+    if args.render and args.only is not None:
+        parser.error("--render builds the whole book, which needs every chapter executed: drop --only, or --render")
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
     extra = {}
