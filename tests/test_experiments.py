@@ -32,8 +32,9 @@ def test_shuffled_labels_score_at_chance_on_the_real_data(real_data):
     table = load_utterances(real_data, **PAPER_VARIANT)
     shuffled = table.assign(label=table["label"].sample(frac=1, random_state=0).to_numpy())
     cells = grid(["3-person"], ["RF"], range(2))
-    real = ExperimentRunner(table, PaperSplit(n_repeats=2), quick=True, n_select=1, n_jobs=2).run(cells, progress=False)
-    chance = ExperimentRunner(shuffled, PaperSplit(n_repeats=2), quick=True, n_select=1, n_jobs=2).run(cells, progress=False)
+    forest = {"RF": {"n_estimators": [20], "max_depth": [None]}}  # small: the test is of the protocol
+    real = ExperimentRunner(table, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
+    chance = ExperimentRunner(shuffled, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
     test = lambda r: r.loc[r["set"] == "test", "f1_macro"].mean()
     assert abs(test(chance) - 1 / 3) < 0.08
     assert test(real) > test(chance) + 0.08

@@ -133,8 +133,7 @@ def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data
 
     folder, _, channels = recording
     table, _ = extract.extract_session(channels, RATE, body.read_body_tracking(folder / "body.json"))
-    robot = train_moderator(load_utterances(real_data, **PAPER_VARIANT), quick=True,
-                            balance_on="acoustic_energy_max_after", n_jobs=1)
+    robot = train_moderator(load_utterances(real_data, **PAPER_VARIANT), model="LR", quick=True, n_jobs=1)  # fast to train
     robot.start([0, 1])
     decisions = [robot.decide(row.to_dict() | {"participant": int(row["active"])}) for _, row in table.iterrows()]
     assert len(decisions) == 3 and all(d.decision in robot.classes for d in decisions)

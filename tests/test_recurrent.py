@@ -214,6 +214,7 @@ def test_a_member_is_pytorch_s_own_cell_forward_and_backward(cell):
     torch.testing.assert_close(stack.w_state.grad[0].reshape(hidden, -1).T, reference.weight_hh_l0.grad)
     torch.testing.assert_close(stack.b_state.grad[0].reshape(-1), reference.bias_hh_l0.grad)
     torch.testing.assert_close(stack.w_input.grad[0].reshape(n_inputs, -1).T, reference.weight_ih_l0.grad)
+    torch.testing.assert_close(stack.b_input.grad[0].reshape(-1), reference.bias_ih_l0.grad)
     with torch.no_grad():  # the path without a backward pass gives the same logits
         torch.testing.assert_close(stack(x[None])[0], ours.detach())
 
@@ -226,7 +227,9 @@ def test_the_unrolled_backward_pass_matches_finite_differences_with_recurrent_dr
     members, steps, batch, width = 2, 4, 3, 4
     projected = torch.randn(members, steps, batch, gates, width, dtype=torch.double, generator=generator)
     w_state = 0.5 * torch.randn(members, width, gates * width, dtype=torch.double, generator=generator)
-    b_state = torch.randn(members, 1, gates * width, dtype=torch.double, generator=generator)
+    inner = torch.randn(members, 1, width, dtype=torch.double, generator=generator) if cell == "gru" else None
     mask = dropout_mask((members, batch, width), 0.4, generator).double()
-    inputs = tuple(t.requires_grad_() for t in (projected, w_state, b_state))
-    assert torch.autograd.gradcheck(lambda *args: _Unrolled.apply(*args, mask, cell), inputs)
+    inputs = tuple(t.requires_grad_() for t in (projected, w_state, inner) if t is not None)
+    call = (lambda *args: _Unrolled.apply(*args, None, mask, cell)) if inner is None else \
+        (lambda *args: _Unrolled.apply(*args, mask, cell))
+    assert torch.autograd.gradcheck(call, inputs)

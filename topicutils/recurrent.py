@@ -117,14 +117,18 @@ class RecurrentStack(nn.Module):
             x = x * input_mask[:, :, None, :]
         x = x.transpose(1, 2).reshape(m, steps * batch, n_inputs)  # step-major: each step's rows are one block
         w_input = (self.w_input[pick] * gate_units[:, None]).reshape(m, n_inputs, gates * width)
-        projected = torch.baddbmm((self.b_input[pick] * gate_units).reshape(m, 1, gates * width), x, w_input)
+        b_input, b_state = self.b_input[pick] * gate_units, self.b_state[pick] * gate_units
+        # the state's biases add to the gates as the input's do, so they join them once for every step;
+        # all but the GRU's n gate's, which its reset gate scales (it stays with the recurrence)
+        inner = None if self.cell == "lstm" else b_state[:, None, 2]
+        bias = b_input + b_state if inner is None else torch.cat((b_input[:, :2] + b_state[:, :2], b_input[:, 2:]), 1)
+        projected = torch.baddbmm(bias.reshape(m, 1, gates * width), x, w_input)
         projected = projected.view(m, steps, batch, gates, width)  # every step's input part at once
         w_state = (self.w_state[pick] * units[:, :, None, None] * gate_units[:, None]).reshape(m, width, gates * width)
-        b_state = (self.b_state[pick] * gate_units).reshape(m, 1, gates * width)
         if torch.is_grad_enabled() and not torch.jit.is_tracing():
-            h = _Unrolled.apply(projected, w_state, b_state, state_mask, self.cell)
+            h = _Unrolled.apply(projected, w_state, inner, state_mask, self.cell)
         else:
-            h = unroll(projected, w_state, b_state, state_mask, self.cell)[0]
+            h = unroll(projected, w_state, inner, state_mask, self.cell)[0]
         return torch.bmm(h, self.w_output[pick] * units[:, :, None]) + self.b_output[pick][:, None]
 
     def member(self, k: int) -> RecurrentStack:
@@ -142,13 +146,14 @@ class RecurrentStack(nn.Module):
 
 
 
-def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep: bool = False):
+def unroll(projected, w_state, inner=None, state_mask=None, cell: str = "gru", keep: bool = False):
     """Run a stacked LSTM or GRU layer over every step; return its last state (models,
     batch, width) and, with ``keep``, what :class:`_Unrolled` needs for the backward pass.
 
     ``projected`` (models, steps, batch, gates, width) is the input's part of the gates
-    (with its bias), ``w_state`` (models, width, gates·width) and ``b_state`` (models, 1,
-    gates·width) the state's, and ``state_mask`` (models, batch, width) the recurrent
+    with every bias that simply adds to them, ``w_state`` (models, width, gates·width) the
+    state's weights, ``inner`` (models, 1, width; GRU only) the state's bias of the n gate,
+    which the reset gate scales, and ``state_mask`` (models, batch, width) the recurrent
     dropout mask on the state where it enters the gates (the carried state is not masked).
     Gate order and equations are PyTorch's (``nn.LSTM``: i, f, g, o; ``nn.GRU``: r, z, n).
     """
@@ -164,7 +169,7 @@ def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep
                 kept["state"].append(h)
         gi = projected[:, t]
         if cell == "lstm":
-            pre = torch.baddbmm(gi.reshape(m, batch, gates * width) + b_state, masked, w_state).view(m, batch, gates, width)
+            pre = torch.baddbmm(gi.view(m, batch, gates * width), masked, w_state).view(m, batch, gates, width)
             sig, g = torch.sigmoid(pre), torch.tanh(pre[:, :, 2])
             if keep:
                 kept["sig"].append(sig)
@@ -176,13 +181,14 @@ def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep
             if keep:
                 kept["nh"].append(tc)  # tanh of the new cell state
         else:
-            gh = torch.baddbmm(b_state, masked, w_state).view(m, batch, gates, width)
+            gh = torch.bmm(masked, w_state).view(m, batch, gates, width)
             rz = torch.sigmoid(gi[:, :, :2] + gh[:, :, :2])
-            n = torch.tanh(torch.addcmul(gi[:, :, 2], rz[:, :, 0], gh[:, :, 2]))
+            hn = gh[:, :, 2] + inner
+            n = torch.tanh(torch.addcmul(gi[:, :, 2], rz[:, :, 0], hn))
             if keep:
                 kept["sig"].append(rz)
                 kept["tanh"].append(n)
-                kept["nh"].append(gh[:, :, 2])
+                kept["nh"].append(hn)
             h = torch.lerp(n, h, rz[:, :, 1])  # (1 − z)·n + z·h
     return h, kept
 
@@ -190,13 +196,12 @@ def unroll(projected, w_state, b_state, state_mask=None, cell: str = "gru", keep
 class _Unrolled(torch.autograd.Function):
     """:func:`unroll` with a hand-written backward pass through time: about a dozen
     tensor operations per step, where autograd records some thirty, and the state
-    weights' gradient in one batched product over every step. The batches of these
-    networks are small, so the number of operations, more than their arithmetic, sets a
-    fit's time (``benchmarks/stacked.py`` times it on the book's data)."""
+    weights' gradient in one batched product over every step (``benchmarks/stacked.py``
+    times a fit on the book's data, ``benchmarks/widths.py`` one batch of a stack)."""
 
     @staticmethod
-    def forward(ctx, projected, w_state, b_state, state_mask, cell):
-        h, kept = unroll(projected, w_state, b_state, state_mask, cell, keep=True)
+    def forward(ctx, projected, w_state, inner, state_mask, cell):
+        h, kept = unroll(projected, w_state, inner, state_mask, cell, keep=True)
         ctx.cell, ctx.kept, ctx.shape = cell, kept, projected.shape
         ctx.save_for_backward(w_state, state_mask)
         return h
@@ -231,15 +236,14 @@ class _Unrolled(torch.autograd.Function):
             if state_mask is not None:
                 d_masked = d_masked * state_mask
             dh = d_masked if carried is None else carried + d_masked
-        d_projected = d_state
-        if d_new is not None:  # GRU: r scales n's state part only
-            d_projected = d_state.clone()
-            d_projected[:, :, :, 2] = d_new
-        d_state = d_state.view(m, steps * batch, gates * width)
+        flat = d_state.view(m, steps * batch, gates * width)
         masked = torch.stack(kept["masked"], 1).view(m, steps * batch, width)
-        d_w_state = torch.bmm(masked.transpose(1, 2), d_state)
-        d_b_state = d_state.sum(1, keepdim=True)
-        return d_projected, d_w_state, d_b_state, None, None
+        d_w_state = torch.bmm(masked.transpose(1, 2), flat)
+        d_inner = None
+        if d_new is not None:  # GRU: r scales n's state part only, so n's input part differs
+            d_inner = flat[:, :, 2 * width:].sum(1, keepdim=True)
+            d_state[:, :, :, 2] = d_new  # the state's part is read: the buffer becomes the input's
+        return d_state, d_w_state, d_inner, None, None
 
 
 class VariationalRecurrent(nn.Module):
