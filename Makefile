@@ -58,9 +58,9 @@ espeak:
 	@command -v espeak-ng >/dev/null || { apt-get update -qq && apt-get install -y -qq espeak-ng; } \
 	  || { echo "install espeak-ng (Debian: apt-get install espeak-ng) for the extraction tests"; exit 1; }
 
-# two workers, each test file on one worker in order (the notebook tests of a file share a cache)
+# two workers; the tests of a file that share a module fixture (the notebook tests: one cache) on one
 test: data espeak
-	$(BIN)/python -m pytest -n 2 --dist loadfile $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
 benchmark: data
 	$(BIN)/python benchmarks/book.py --render $(if $(filter 1 true yes,$(QUICK)),--quick)

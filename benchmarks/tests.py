@@ -1,5 +1,5 @@
-"""Time the tests without the notebooks, as ``make test`` runs them (two workers, each
-file on one), and their slowest tests.
+"""Time the tests without the notebooks, as ``make test`` runs them (two workers, the
+tests spread one by one but for those sharing a module fixture), and their slowest tests.
 
     python benchmarks/tests.py         # writes benchmarks/results/tests.json
 
@@ -26,7 +26,7 @@ def main() -> int:
     sys.path.insert(0, str(ROOT))
     from topicutils.profiling import git_commit
 
-    command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadfile", "-m", "not notebooks", "-q",
+    command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
                "-p", "no:cacheprovider", "--durations=20"]
     start = time.perf_counter()
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)

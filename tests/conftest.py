@@ -15,6 +15,15 @@ from topicutils.paths import data_dir
 SMALL_SESSIONS = ("2022-06-27_11-03-43", "2022-08-04_16-20-10")
 
 
+def pytest_collection_modifyitems(items):
+    """Keep the tests of a file that share a module fixture on one worker (``pytest -n 2
+    --dist loadgroup``, as ``make test`` runs), so it is computed once, and spread the
+    others one by one, so that neither worker waits on a long file."""
+    for item in items:
+        if any(defs[-1].scope == "module" for defs in item._fixtureinfo.name2fixturedefs.values()):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture(scope="session")
 def real_data() -> Path:
     """The dataset folder (``$TOPICUTILS_DATA`` or the download location)."""

@@ -1,5 +1,6 @@
 import numpy as np
 import pandas as pd
+import pytest
 
 from topicutils.selection import forward_selection
 
@@ -76,3 +77,33 @@ def test_candidates_score_as_cross_val_score_of_an_undersampler_and_the_svm():
     pipeline = Pipeline([("balance", RandomUnderSampler(random_state=7)), ("svm", SVC(kernel="rbf"))])
     expected = cross_val_score(pipeline, X, y, cv=StratifiedKFold(5, shuffle=True, random_state=7), scoring="f1_macro")
     assert cv_score(SVC(kernel="rbf"), X, y, balanced_folds(y, 5, random_state=7)) == expected.mean()
+
+
+def test_the_selections_macro_f1_is_scikit_learns_bit_for_bit():
+    from sklearn.metrics import f1_score
+
+    from topicutils.evaluate import macro_f1
+
+    rng = np.random.default_rng(0)
+    for n_classes, n in [(2, 7), (3, 50), (3, 400), (5, 33)]:
+        y_true = rng.integers(0, n_classes, n)
+        for y_pred in (rng.integers(0, n_classes, n), np.zeros(n, int), np.where(y_true == 1, 2, y_true)):
+            assert macro_f1(y_true, y_pred) == f1_score(y_true, y_pred, average="macro", zero_division=0)
+    assert macro_f1(np.array([0, 0, 1]), np.array([0, 2, 1])) == pytest.approx((2 / 3 + 1 + 0) / 3)  # 2: predicted only
+    names = np.array(["needed", "appropriate", "not appropriate"], dtype=object)  # as a search's folds hold them
+    y_true, y_pred = names[rng.integers(0, 3, 60)], names[rng.integers(0, 3, 60)].astype(str)
+    assert macro_f1(y_true, y_pred) == f1_score(y_true, y_pred, average="macro")
+
+
+def test_the_runner_ranks_with_the_selector_it_is_given():
+    from conftest import synthetic_utterances
+    from sklearn.naive_bayes import GaussianNB
+
+    from topicutils.experiments import ExperimentRunner
+    from topicutils.splits import PaperSplit
+
+    table, split = synthetic_utterances(signal=3.0), PaperSplit(n_repeats=1, min_holdout_per_class=3)
+    svm, bayes = (ExperimentRunner(table, split, cv=3, n_jobs=1, selector=s) for s in (None, GaussianNB()))
+    ours, theirs = (r.selection_table("all", 0, "three_class", n=1) for r in (svm, bayes))  # one cache: keyed apart
+    assert ours["feature"].iloc[0] == theirs["feature"].iloc[0] == "acoustic_energy_max_before"
+    assert ours["score"].iloc[0] != theirs["score"].iloc[0]

@@ -24,6 +24,17 @@ from topicutils.tasks import NOT_APPROPRIATE
 UNSEEN = ("own", "global")
 
 
+def macro_f1(y_true: np.ndarray, y_pred: np.ndarray) -> float:
+    """Macro F1 over the classes in either array: scikit-learn's ``f1_score(y_true, y_pred,
+    average="macro")``, bit for bit (a test holds it so), without its checks of the input.
+    Searches and selections score thousands of small folds, and there those checks (which
+    spend milliseconds a call recognising what kind of array they got) cost more than the fits."""
+    labels, codes = np.unique(np.concatenate([np.asarray(y_true), np.asarray(y_pred)]), return_inverse=True)
+    true, pred = codes[:len(y_true)], codes[len(y_true):]
+    hits = np.bincount(true[true == pred], minlength=len(labels))
+    return float(np.mean(2 * hits / (np.bincount(true, minlength=len(labels)) + np.bincount(pred, minlength=len(labels)))))
+
+
 def score_rows(y_true, y_pred, classes) -> dict:
     """Macro F1, per-class F1 and the confusion matrix of one prediction."""
     per_class = f1_score(y_true, y_pred, labels=list(classes), average=None, zero_division=0)

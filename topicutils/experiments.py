@@ -105,6 +105,10 @@ class ExperimentRunner:
     n_select : int
         Features ranked by forward selection per split and task (the balancing uses the
         first, the feature-based heuristic the first three).
+    selector : classifier, optional
+        The estimator whose CV score ranks the forward selection's candidates (default:
+        the paper's RBF SVM, :func:`topicutils.selection.forward_selection`); a lighter one
+        (e.g. linear discriminant analysis) where the selection is not what is studied.
     unseen : {"own", "global"}
         How to z-score participants without training rows (:mod:`topicutils.preprocessing`):
         with their own statistics, from all their utterances in the data (label-free), or
@@ -144,7 +148,7 @@ class ExperimentRunner:
     """
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
-                 cv: int = 5, unseen: str = "own", participant_stats: str = "split", min_std: float | None = 1e-6,
+                 selector=None, cv: int = 5, unseen: str = "own", participant_stats: str = "split", min_std: float | None = 1e-6,
                  inner: str = "stratified", grids: dict | None = None, keep_predictions: bool = False,
                  n_jobs: int | None = None,
                  use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None, client=None):
@@ -154,6 +158,7 @@ class ExperimentRunner:
             raise ValueError(f"unseen must be one of {UNSEEN} (not {unseen!r}) and participant_stats 'split' or "
                              f"'task' (not {participant_stats!r})")
         self.quick, self.n_select, self.cv, self.unseen, self.min_std = quick, n_select, cv, unseen, min_std
+        self.selector = selector
         self.participant_stats = participant_stats
         if inner not in INNER:
             raise ValueError(f"inner must be one of {INNER}, not {inner!r}")
@@ -173,7 +178,7 @@ class ExperimentRunner:
         if sequences is not None:
             data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
         self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
-                         unseen=unseen, participant_stats=participant_stats, min_std=min_std, inner=inner,
+                         selector=None if selector is None else repr(selector), unseen=unseen, participant_stats=participant_stats, min_std=min_std, inner=inner,
                          code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
@@ -286,8 +291,9 @@ class ExperimentRunner:
             view, X, y = self.task_data(group, split, task_name, columns)
             prepared = make_preprocessor(columns, **self.scaling(group, split, task_name, X)).fit_transform(X.iloc[view.train])
             with timed("forward selection", group=group, task=task_name, steps=n - len(stored["steps"])):
-                steps = forward_selection(prepared, y.iloc[view.train].astype(str), n, cv=self.cv, random_state=view.seed,
-                                          n_jobs=self.n_jobs, start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS),
+                steps = forward_selection(prepared, y.iloc[view.train].astype(str), n, estimator=self.selector,
+                                          cv=self.cv, random_state=view.seed, n_jobs=self.n_jobs,
+                                          start=pd.DataFrame(stored["steps"], columns=SELECTION_COLUMNS),
                                           groups=self._selection_groups(group, view))
             stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
             if self.use_cache:

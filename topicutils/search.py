@@ -33,9 +33,9 @@ import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator, clone
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.metrics import f1_score
 from sklearn.model_selection import ParameterGrid, check_cv
 
+from topicutils.evaluate import macro_f1
 from topicutils.profiling import timed
 from topicutils.stacked import fit_together
 
@@ -111,7 +111,7 @@ class FoldGridSearchCV(BaseEstimator):
         scores = np.empty((len(self.folds_), n_settings))
         for f, (X_val, y_val) in enumerate(self._val_data):
             for s in range(n_settings):
-                scores[f, s] = f1_score(y_val, fitted[f * n_settings + s].predict(X_val), average="macro")
+                scores[f, s] = macro_f1(y_val, fitted[f * n_settings + s].predict(X_val))
         mean = scores.mean(axis=0)
         self.best_index_ = int(np.argmax(mean))  # the first of equals, as GridSearchCV
         self.best_params_, self.best_score_ = self.settings_[self.best_index_], float(mean[self.best_index_])

@@ -25,6 +25,8 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
+from topicutils.evaluate import macro_f1
+
 def selected_set_size(top_k: int, quick: bool) -> int:
     """The size of the selected feature set a chapter uses: ``top_k`` (the paper's 20), at
     most 5 in the quick variant (each step of a selection costs a CV per feature)."""
@@ -53,9 +55,13 @@ def balanced_folds(y, cv: int = 5, random_state: int = 0, balance: bool = True, 
     return folds
 
 
+def _macro_f1_score(estimator, X: np.ndarray, y: np.ndarray) -> float:
+    return macro_f1(y, estimator.predict(X))
+
+
 def cv_score(estimator, X: np.ndarray, y: np.ndarray, folds, scoring: str = "f1_macro") -> float:
     """Mean validation score of ``estimator`` fitted on each fold's training rows."""
-    scorer = get_scorer(scoring)
+    scorer = _macro_f1_score if scoring == "f1_macro" else get_scorer(scoring)
     return float(np.mean([scorer(clone(estimator).fit(X[train], y[train]), X[val], y[val]) for train, val in folds]))
 
 
@@ -80,7 +86,9 @@ def forward_selection(
     Each step depends only on the features chosen before it, so a search continued from
     its own first steps (``start``) gives what a search run from nothing would."""
     estimator = SVC(kernel="rbf") if estimator is None else estimator
-    y = np.asarray(y)
+    # the classes' codes, in sorted order: the folds and scores are those of the names, and
+    # integer labels spare the estimator and the metric a fifth of their time (object arrays)
+    y = np.unique(np.asarray(y), return_inverse=True)[1]
     folds = balanced_folds(y, cv, random_state, balance, groups)
     values = X.to_numpy(dtype=float)
     position = {c: i for i, c in enumerate(X.columns)}
