@@ -26,13 +26,17 @@ EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-
 
 .PHONY: book notebooks html data test benchmark lab clean espeak
 
+# uv installs the pinned set in a fraction of pip's time (its downloads run in parallel)
+UV := uv==0.13.15
+
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	# torch first, pinned, on its own: an open range would pull a multi-GB CUDA build
+	$(BIN)/python -m pip install --quiet --upgrade pip "$(UV)"
+	# torch first, pinned, on its own and by pip, which takes the CPU build where one lies on
+	# disk: an open range would pull a multi-GB CUDA build (uv then finds the pin met)
 	$(BIN)/python -m pip install --quiet "$$(grep -E '^torch==' requirements.txt)"
-	$(BIN)/python -m pip install --quiet -r requirements.txt
-	$(BIN)/python -m pip install --quiet --no-deps -e .
+	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .
 	touch $@
 
 data: $(STAMP)
