@@ -4,8 +4,8 @@
     python benchmarks/ci.py        # writes benchmarks/results/ci.json
     python benchmarks/ci.py --keep-results /tmp/quick-results   # and keeps what the quick book recorded
 
-Records the wall time and exit code of the whole run and of its phases (the lines
-``.ci/run`` prints between them are matched: install and quick book, tests), with the
+Records the wall time and exit code of the whole run and of its phases (set-up, data
+check, quick book, render, tests: the commands ``make`` echoes start them), with the
 commit, so the CI figures in the README come from a file. The clone's virtual
 environment is made from the project's own files, as on a fresh machine (packages come
 from pip's cache where it has them).
@@ -24,6 +24,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+#: CI's phases after the set-up, each started by the first line that names its command (make echoes them).
+PHASES = [("data check and espeak-ng", "topicutils.fetch"), ("quick book", "topicutils.execute"),
+          ("render", "jupyter-book build"), ("tests", "python -m pytest")]
 
 
 def main() -> int:
@@ -43,19 +46,20 @@ def main() -> int:
         subprocess.run(["git", "clone", "--quiet", str(ROOT), str(parent / "main")], check=True)
         (parent / "shared").symlink_to(shared)
         environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {"CI": "true"}
-        start, marks = time.perf_counter(), {}
+        start, marks = time.perf_counter(), {"set-up": 0.0}
         process = subprocess.Popen(["bash", ".ci/run"], cwd=parent / "main", env=environment, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
         for line in process.stdout:
             sys.stdout.write(line)
-            if "python -m pytest" in line and "tests started" not in marks:
-                marks["tests started"] = round(time.perf_counter() - start, 1)
+            for phase, command in PHASES:
+                if command in line and phase not in marks:
+                    marks[phase] = round(time.perf_counter() - start, 1)
         code = process.wait()
         seconds = round(time.perf_counter() - start, 1)
         if args.keep_results and (parent / "main" / "results").is_dir():
             shutil.copytree(parent / "main" / "results", args.keep_results, dirs_exist_ok=True)
-    phases = {"set-up and quick book": marks.get("tests started"),
-              "tests": round(seconds - marks["tests started"], 1) if "tests started" in marks else None}
+    starts = sorted(marks.items(), key=lambda item: item[1]) + [("end", seconds)]
+    phases = {phase: round(end - begin, 1) for (phase, begin), (_, end) in zip(starts, starts[1:])}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
                   cores=os.cpu_count(), machine=platform.machine())
     (HERE / "results").mkdir(exist_ok=True)
