@@ -31,8 +31,9 @@ def macro_f1(y_true: np.ndarray, y_pred: np.ndarray) -> float:
     spend milliseconds a call recognising what kind of array they got) cost more than the fits."""
     labels, codes = np.unique(np.concatenate([np.asarray(y_true), np.asarray(y_pred)]), return_inverse=True)
     true, pred = codes[:len(y_true)], codes[len(y_true):]
-    hits = np.bincount(true[true == pred], minlength=len(labels))
-    return float(np.mean(2 * hits / (np.bincount(true, minlength=len(labels)) + np.bincount(pred, minlength=len(labels)))))
+    n = len(labels)
+    hits = np.bincount(true[true == pred], minlength=n)
+    return float(np.mean(2 * hits / (np.bincount(true, minlength=n) + np.bincount(pred, minlength=n))))
 
 
 def score_rows(y_true, y_pred, classes) -> dict:

@@ -27,6 +27,7 @@ from tqdm.auto import tqdm
 
 from topicutils.evaluate import macro_f1
 
+
 def selected_set_size(top_k: int, quick: bool) -> int:
     """The size of the selected feature set a chapter uses: ``top_k`` (the paper's 20), at
     most 5 in the quick variant (each step of a selection costs a CV per feature)."""
