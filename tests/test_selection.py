@@ -98,6 +98,7 @@ def test_the_selections_macro_f1_is_scikit_learns_bit_for_bit():
 def test_the_runner_ranks_with_the_selector_it_is_given():
     from conftest import synthetic_utterances
     from sklearn.naive_bayes import GaussianNB
+    from sklearn.svm import SVC
 
     from topicutils.experiments import ExperimentRunner
     from topicutils.splits import PaperSplit
@@ -107,3 +108,6 @@ def test_the_runner_ranks_with_the_selector_it_is_given():
     ours, theirs = (r.selection_table("all", 0, "three_class", n=1) for r in (svm, bayes))  # one cache: keyed apart
     assert ours["feature"].iloc[0] == theirs["feature"].iloc[0] == "acoustic_energy_max_before"
     assert ours["score"].iloc[0] != theirs["score"].iloc[0]
+    weights = {k: 1.0 for k in range(100)}  # a parameter long enough for the repr to elide it
+    keys = [ExperimentRunner(table, split, selector=SVC(class_weight=weights | {90: w}))._key for w in (1.0, 2.0)]
+    assert keys[0]["selector"] != keys[1]["selector"]

@@ -149,9 +149,9 @@ class ExperimentRunner:
 
     def __init__(self, utterances: pd.DataFrame, splitter=None, *, quick: bool = False, n_select: int = 3,
                  selector=None, cv: int = 5, unseen: str = "own", participant_stats: str = "split",
-                 min_std: float | None = 1e-6, inner: str = "stratified", grids: dict | None = None, keep_predictions: bool = False,
-                 n_jobs: int | None = None,
-                 use_cache: bool = True, data_dir=None, sequences: pd.DataFrame | None = None, client=None):
+                 min_std: float | None = 1e-6, inner: str = "stratified", grids: dict | None = None,
+                 keep_predictions: bool = False, n_jobs: int | None = None, use_cache: bool = True, data_dir=None,
+                 sequences: pd.DataFrame | None = None, client=None):
         self.utterances = utterances.reset_index(drop=True)
         self.splitter = splitter if splitter is not None else PaperSplit()
         if unseen not in UNSEEN or participant_stats not in ("split", "task"):
@@ -178,8 +178,10 @@ class ExperimentRunner:
         if sequences is not None:
             data.append(int(pd.util.hash_pandas_object(sequences, index=False).sum()))
         self._key = dict(data=data, splitter=repr(vars(self.splitter)), quick=quick, n_select=n_select, cv=cv,
-                         selector=None if selector is None else repr(selector), unseen=unseen,
-                         participant_stats=participant_stats, min_std=min_std, inner=inner, code=code_fingerprint())
+                         # by its hash, not its repr, which elides long parameters
+                         selector=None if selector is None else f"{type(selector).__name__}:{joblib.hash(selector)}",
+                         unseen=unseen, participant_stats=participant_stats, min_std=min_std, inner=inner,
+                         code=code_fingerprint())
 
     # -- data ------------------------------------------------------------------------
     def rows(self, group: str) -> pd.DataFrame:
