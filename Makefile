@@ -37,6 +37,8 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet "$$(grep -E '^torch==' requirements.txt)"
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .
+	# the compiled LSTM/GRU recurrence, built once here rather than by racing workers
+	$(BIN)/python -m topicutils.fused_recurrent
 	touch $@
 
 data: $(STAMP)

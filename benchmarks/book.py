@@ -49,7 +49,11 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
-    report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(),
+    from topicutils import fused_recurrent
+
+    # built here, once, before the kernels would each try; the report says which recurrence ran
+    recurrence = "compiled" if fused_recurrent.available() else "Python loop"
+    report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
                   python=platform.python_version(), complete=False, chapters={},
                   cache="empty" if cache is None else f"kept: {cache}")

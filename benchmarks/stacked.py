@@ -7,11 +7,13 @@ one process.
     python benchmarks/stacked.py --hidden 8 --batch 32 --name stacked-light
     python benchmarks/stacked.py --hidden 8 16 32 --stack-by batch_size hidden_size   # one stack per width
     python benchmarks/stacked.py --models MLP --hidden 16 64 128   # one-layer MLPs of these sizes
+    TOPICUTILS_FUSED=0 python benchmarks/stacked.py --name stacked-python   # the recurrence's Python loop
 
 Per model: wall seconds (the fastest of ``--repeats`` runs, every run listed), the fits
 (members of the stacks), the epochs they ran (mean; a stack runs until its last member
-stops) and the milliseconds per member-epoch, with the commit and the settings that split
-the fits into stacks (``--stack-by``). Writes ``benchmarks/results/stacked.json`` (or ``--name``).
+stops) and the milliseconds per member-epoch, with the commit, the settings that split
+the fits into stacks (``--stack-by``) and the recurrence used (compiled, or the Python
+loop). Writes ``benchmarks/results/stacked.json`` (or ``--name``).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ def main() -> None:
                         "wall times vary up to twofold from run to run)")
     parser.add_argument("--name", default="stacked")
     args = parser.parse_args()
+    from topicutils import fused_recurrent
     from topicutils.mlp import StackableMLPClassifier
     from topicutils.recurrent import RecurrentClassifier
 
@@ -57,7 +60,8 @@ def main() -> None:
         stack_by[name] = list(kind.stack_by)
     report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
                   cores=os.cpu_count(), hidden=args.hidden,
-                  batch=args.batch, seeds=args.seeds, features=args.features, models={})
+                  batch=args.batch, seeds=args.seeds, features=args.features,
+                  recurrence="compiled" if fused_recurrent.available() else "Python loop", models={})
     for name in args.models:
         sizes = {"hidden_layer_sizes": [(h,) for h in args.hidden]} if name == "MLP" else {"hidden_size": args.hidden}
         setting = {**sizes, "batch_size": args.batch}

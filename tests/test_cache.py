@@ -44,3 +44,11 @@ def test_each_computing_module_has_its_own_fingerprint():
     fingerprints = cache.module_fingerprints()
     assert set(fingerprints) == set(cache.RECORDED_MODULES) > set(cache.COMPUTING_MODULES)
     assert len(set(fingerprints.values())) == len(fingerprints)
+
+
+def test_a_compiled_source_is_part_of_its_module_s_fingerprint():
+    from pathlib import Path
+
+    for name, compiled in cache.COMPILED_SOURCES.items():
+        assert name in cache.COMPUTING_MODULES
+        assert (Path(cache.__file__).parent / compiled).read_text() in cache._module_code(name)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -193,10 +195,33 @@ def test_sklearn_recognises_the_sequence_scaler_as_a_transformer_and_an_unfitted
         RecurrentClassifier().predict(np.zeros((2, 17, 3)))
 
 
+@pytest.fixture(params=["python", "compiled"])
+def recurrence(request, monkeypatch):
+    """Each of the two implementations of the recurrence in turn: the Python loop and the
+    compiled one, which must build wherever the tests run unless $TOPICUTILS_FUSED=0."""
+    from topicutils import fused_recurrent
+
+    if request.param == "python":
+        monkeypatch.setattr(fused_recurrent, "available", lambda: False)
+    else:
+        _require_compiled()
+    return request.param
+
+
+def _require_compiled() -> None:
+    """Fail where the compiled recurrence did not build; skip where it is turned off."""
+    from topicutils import fused_recurrent
+
+    if os.environ.get(fused_recurrent.FUSED_ENV) == "0":
+        pytest.skip(f"{fused_recurrent.FUSED_ENV}=0 turns the compiled recurrence off")
+    assert fused_recurrent.available(), "the compiled recurrence did not build (see the warning)"
+
+
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
-def test_a_member_is_pytorch_s_own_cell_forward_and_backward(cell):
-    """The hand-written unrolling (and its backward pass) computes what ``nn.LSTM``/``nn.GRU``
-    with a dense layer on the last state compute, weights' gradients included."""
+def test_a_member_is_pytorch_s_own_cell_forward_and_backward(cell, recurrence):
+    """The hand-written unrolling (and its backward pass), in Python and compiled, computes
+    what ``nn.LSTM``/``nn.GRU`` with a dense layer on the last state compute, weights'
+    gradients included."""
     n_inputs, hidden, gates = 3, 5, {"lstm": 4, "gru": 3}[cell]
     stack = RecurrentStack(n_inputs, [hidden], 2, cell, [torch.Generator().manual_seed(1)])
     reference = (torch.nn.LSTM if cell == "lstm" else torch.nn.GRU)(n_inputs, hidden, batch_first=True)
@@ -233,3 +258,29 @@ def test_the_unrolled_backward_pass_matches_finite_differences_with_recurrent_dr
     call = (lambda *args: _Unrolled.apply(*args, None, mask, cell)) if inner is None else \
         (lambda *args: _Unrolled.apply(*args, mask, cell))
     assert torch.autograd.gradcheck(call, inputs)
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+@pytest.mark.parametrize("masked", [True, False])
+def test_the_compiled_recurrence_is_the_python_loop_with_recurrent_dropout(cell, masked):
+    """Last states and every gradient of the compiled loops equal the Python ones to float
+    rounding, for a stack of several members with and without a recurrent dropout mask."""
+    from topicutils.fused_recurrent import FusedUnrolled
+    from topicutils.recurrent import _Unrolled
+
+    _require_compiled()
+    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(3)
+    members, steps, batch, width = 3, 17, 5, 12
+    projected = torch.randn(members, steps, batch, gates, width, generator=generator)
+    w_state = 0.4 * torch.randn(members, width, gates * width, generator=generator)
+    inner = torch.randn(members, 1, width, generator=generator) if cell == "gru" else None
+    mask = dropout_mask((members, batch, width), 0.3, generator) if masked else None
+    upstream = torch.randn(members, batch, width, generator=generator)
+    results = []
+    for function in (_Unrolled, FusedUnrolled):
+        inputs = [t.clone().requires_grad_() for t in (projected, w_state, inner) if t is not None]
+        h = function.apply(inputs[0], inputs[1], inputs[2] if inner is not None else None, mask, cell)
+        (h * upstream).sum().backward()
+        results.append([h.detach()] + [t.grad for t in inputs])
+    for python, compiled in zip(*results):
+        torch.testing.assert_close(compiled, python, rtol=1e-5, atol=1e-5)

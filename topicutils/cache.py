@@ -19,8 +19,10 @@ from pathlib import Path
 
 #: Modules whose code decides what a cell computes (presentation modules are left out, so
 #: that a change to a plot or a table does not throw the computed cells away).
-COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "mlp", "models", "preprocessing", "recurrent",
-                     "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
+COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "fused_recurrent", "mlp", "models",
+                     "preprocessing", "recurrent", "sampling", "search", "selection", "sequences", "splits", "stacked", "tasks")
+#: Compiled sources beside a module, part of its fingerprint (as text: no syntax tree here).
+COMPILED_SOURCES = {"fused_recurrent": "fused_recurrent.cpp"}
 #: Modules whose code decides a chapter's numbers: the computing modules and those that
 #: score the runner's kept predictions (a run's record names each one's fingerprint).
 RECORDED_MODULES = COMPUTING_MODULES + ("calibration", "generalization", "operating", "sessionwise")
@@ -56,16 +58,21 @@ def _code(source: str) -> str:
     return ast.dump(tree)
 
 
+def _module_code(name: str) -> str:
+    """A module's code (:func:`_code`), followed by the text of its compiled sources."""
+    here = Path(__file__).parent
+    compiled = COMPILED_SOURCES.get(name)
+    return _code((here / f"{name}.py").read_text()) + ("" if compiled is None else (here / compiled).read_text())
+
+
 def module_fingerprints() -> dict[str, str]:
     """The fingerprint of the code of each module of :data:`RECORDED_MODULES`, by name."""
-    here = Path(__file__).parent
-    return {name: hashlib.sha256(_code((here / f"{name}.py").read_text()).encode()).hexdigest()[:16]
-            for name in RECORDED_MODULES}
+    return {name: hashlib.sha256(_module_code(name).encode()).hexdigest()[:16] for name in RECORDED_MODULES}
 
 
 def code_fingerprint() -> str:
     """Hash of the code of the modules that compute results (comments and docstrings aside)."""
     digest = hashlib.sha256()
     for name in COMPUTING_MODULES:
-        digest.update(_code((Path(__file__).parent / f"{name}.py").read_text()).encode())
+        digest.update(_module_code(name).encode())
     return digest.hexdigest()[:16]

@@ -29,6 +29,7 @@ import torch
 from sklearn.utils import check_array
 from torch import nn
 
+from topicutils import fused_recurrent
 from topicutils.sequences import sequence_column
 from topicutils.stacked import StackableClassifier
 
@@ -50,6 +51,11 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
 
 #: Gate blocks of each cell kind, in the order their weights are laid out.
 GATES = {"lstm": 4, "gru": 3}
+
+
+def _times(weights: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """The weights times a mask of their padded units, or as they are where there is none."""
+    return weights if mask is None else weights * mask
 
 
 def _uniform(shape, bound: float, generator) -> torch.Tensor:
@@ -109,27 +115,34 @@ class RecurrentStack(nn.Module):
         every step. ``members`` (indices) runs only those members, on the leading axis of ``x``.
         """
         pick = slice(None) if members is None else members
-        units = self.units[pick]
-        gate_units = units[:, None, :]  # (models, 1, width): zero for the padded units of every gate
+        # zero for the padded units of every gate; a stack of one hidden size has none to mask
+        units = self.units[pick] if min(self.hidden_sizes) < max(self.hidden_sizes) else None
+        gate_units = None if units is None else units[:, None, :]  # (models, 1, width)
         m, batch, steps, n_inputs = x.shape
         gates, width = GATES[self.cell], self.width
         if input_mask is not None:
             x = x * input_mask[:, :, None, :]
         x = x.transpose(1, 2).reshape(m, steps * batch, n_inputs)  # step-major: each step's rows are one block
-        w_input = (self.w_input[pick] * gate_units[:, None]).reshape(m, n_inputs, gates * width)
-        b_input, b_state = self.b_input[pick] * gate_units, self.b_state[pick] * gate_units
+        w_input = _times(self.w_input[pick], None if units is None else gate_units[:, None]).reshape(m, n_inputs, gates * width)
+        b_input, b_state = _times(self.b_input[pick], gate_units), _times(self.b_state[pick], gate_units)
         # the state's biases add to the gates as the input's do, so they join them once for every step;
         # all but the GRU's n gate's, which its reset gate scales (it stays with the recurrence)
         inner = None if self.cell == "lstm" else b_state[:, None, 2]
         bias = b_input + b_state if inner is None else torch.cat((b_input[:, :2] + b_state[:, :2], b_input[:, 2:]), 1)
         projected = torch.baddbmm(bias.reshape(m, 1, gates * width), x, w_input)
         projected = projected.view(m, steps, batch, gates, width)  # every step's input part at once
-        w_state = (self.w_state[pick] * units[:, :, None, None] * gate_units[:, None]).reshape(m, width, gates * width)
-        if torch.is_grad_enabled() and not torch.jit.is_tracing():
+        state_units = None if units is None else units[:, :, None, None] * gate_units[:, None]
+        w_state = _times(self.w_state[pick], state_units).reshape(m, width, gates * width)
+        if torch.jit.is_tracing():  # an export (ONNX) records the Python loop's operations
+            h = unroll(projected, w_state, inner, state_mask, self.cell)[0]
+        elif fused_recurrent.available():
+            h = fused_recurrent.FusedUnrolled.apply(projected, w_state, inner, state_mask, self.cell)
+        elif torch.is_grad_enabled():
             h = _Unrolled.apply(projected, w_state, inner, state_mask, self.cell)
         else:
             h = unroll(projected, w_state, inner, state_mask, self.cell)[0]
-        return torch.bmm(h, self.w_output[pick] * units[:, :, None]) + self.b_output[pick][:, None]
+        w_output = _times(self.w_output[pick], None if units is None else units[:, :, None])
+        return torch.bmm(h, w_output) + self.b_output[pick][:, None]
 
     def member(self, k: int) -> RecurrentStack:
         """A stack of one: a copy of member ``k`` at its own hidden size and inputs."""

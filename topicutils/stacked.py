@@ -45,32 +45,37 @@ class _MaskedAdam:
     """Adam (as :class:`torch.optim.Adam` without weight decay) on parameters stacked on a
     leading model axis, stepping only the members given: each member has its own step
     count and learning rate, and a member that sits a step out is left exactly as it was
-    (a plain optimiser would still move it by its momentum)."""
+    (a plain optimiser would still move it by its momentum). The moments of all parameters
+    are one (members, values) table, so a step is a dozen operations however many
+    parameters there are (each element computed as a per-parameter loop would)."""
 
     def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
         self.params = list(params)
         self.learning_rates, self.betas, self.eps = learning_rates, betas, eps
         self.steps = torch.zeros(len(learning_rates))
-        self.first = [torch.zeros_like(p) for p in self.params]
-        self.second = [torch.zeros_like(p) for p in self.params]
+        sizes = [p[0].numel() for p in self.params]
+        self.bounds = list(zip(np.cumsum([0] + sizes[:-1]).tolist(), np.cumsum(sizes).tolist()))
+        self.first = torch.zeros(len(learning_rates), sum(sizes))
+        self.second = torch.zeros_like(self.first)
 
     @torch.no_grad()
     def step(self, members: torch.Tensor) -> None:
         beta1, beta2 = self.betas
-        self.steps[members] += 1
-        steps = self.steps[members]
-        step_size = self.learning_rates[members] / (1 - beta1 ** steps)
-        root_correction = (1 - beta2 ** steps).sqrt()
         every = len(members) == len(self.steps)  # every member, in order: views, stepped in place
         pick = slice(None) if every else members
-        for p, first, second in zip(self.params, self.first, self.second):
-            shape = (-1,) + (1,) * (p.dim() - 1)
-            grad = p.grad[pick]
-            m = first[pick].lerp_(grad, 1 - beta1)
-            v = second[pick].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-            if not every:  # indexing copied them: write them back
-                first[members], second[members] = m, v
-            p[pick] -= step_size.view(shape) * m / (v.sqrt() / root_correction.view(shape) + self.eps)
+        self.steps[pick] += 1
+        steps = self.steps[pick]
+        step_size = self.learning_rates[pick] / (1 - beta1 ** steps)
+        root_correction = (1 - beta2 ** steps).sqrt()
+        grad = torch.cat([(torch.zeros_like(p) if p.grad is None else p.grad).reshape(len(p), -1)
+                          for p in self.params], 1)[pick]
+        m = self.first[pick].lerp_(grad, 1 - beta1)
+        v = self.second[pick].mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+        if not every:  # indexing copied them: write them back
+            self.first[members], self.second[members] = m, v
+        update = step_size[:, None] * m / (v.sqrt() / root_correction[:, None] + self.eps)
+        for p, (start, stop) in zip(self.params, self.bounds):
+            p[pick] -= update[:, start:stop].view((-1,) + p.shape[1:])
 
 
 def _padded(tensors, width: int | None = None) -> torch.Tensor:

@@ -1,0 +1,235 @@
+// The recurrence of topicutils.recurrent.unroll and the backward pass of its _Unrolled,
+// each step's element-wise work done in one pass over the units instead of a dozen tensor
+// operations (topicutils/fused_recurrent.py builds and loads it; a test holds it equal to
+// the Python loop). The matrix products stay with ATen (at::bmm).
+//
+// Layouts (all contiguous floats): projected (m, steps, batch, gates, width); w_state
+// (m, width, gates*width); inner (m, width), GRU only; state_mask (m, batch, width) or an
+// empty tensor. Gate order is PyTorch's: LSTM i, f, g, o; GRU r, z, n.
+
+#include <ATen/ATen.h>
+#include <torch/library.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace {
+
+// exp in plain arithmetic (Cephes' expf: a degree-5 polynomial on a range reduced by
+// powers of two), so that the compiler vectorises the loops that call it, which it cannot
+// do with the library's std::exp; within a few ulp of it over the range kept.
+inline float exp_(float x) {
+  x = x < -87.0f ? -87.0f : x;
+  x = x > 88.0f ? 88.0f : x;
+  // the nearest power of two: rounded as a positive number, truncation being its floor
+  const int32_t n = static_cast<int32_t>(x * 1.44269504088896341f + 128.5f) - 128;
+  const float fn = static_cast<float>(n);
+  const float r = x - fn * 0.693359375f + fn * 2.12194440e-4f;  // x − n·ln 2, ln 2 in two parts
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const float y = p * r * r + r + 1.0f;
+  return y * __builtin_bit_cast(float, (n + 127) << 23);
+}
+inline float sigmoid(float x) { return 1.0f / (1.0f + exp_(-x)); }
+inline float tanh_(float x) { return 1.0f - 2.0f / (exp_(2.0f * x) + 1.0f); }
+
+// One row of one step's gates: the new state (and cell state) in place, and what the
+// backward pass reads (kept, carried: see forward).
+__attribute__((noinline)) void gru_gates(const float* __restrict p, const float* __restrict g, const float* __restrict inner,
+               float* __restrict h, float* __restrict kept, float* __restrict carried, int64_t width) {
+#pragma omp simd
+  for (int64_t i = 0; i < width; ++i) {
+    const float r = sigmoid(p[i] + g[i]);
+    const float z = sigmoid(p[width + i] + g[width + i]);
+    const float hn = g[2 * width + i] + inner[i];
+    const float n = tanh_(p[2 * width + i] + r * hn);
+    carried[i] = h[i];
+    kept[i] = r;
+    kept[width + i] = z;
+    kept[2 * width + i] = n;
+    kept[3 * width + i] = hn;
+    h[i] = n + z * (h[i] - n);
+  }
+}
+
+__attribute__((noinline)) void lstm_gates(const float* __restrict p, const float* __restrict g, float* __restrict c, float* __restrict h,
+                float* __restrict kept, float* __restrict carried, int64_t width) {
+#pragma omp simd
+  for (int64_t i = 0; i < width; ++i) {
+    const float ig = sigmoid(p[i] + g[i]);
+    const float fg = sigmoid(p[width + i] + g[width + i]);
+    const float gg = tanh_(p[2 * width + i] + g[2 * width + i]);
+    const float og = sigmoid(p[3 * width + i] + g[3 * width + i]);
+    const float cn = fg * c[i] + ig * gg;
+    const float tc = tanh_(cn);
+    carried[i] = c[i];
+    carried[width + i] = tc;
+    kept[i] = ig;
+    kept[width + i] = fg;
+    kept[2 * width + i] = gg;
+    kept[3 * width + i] = og;
+    c[i] = cn;
+    h[i] = og * tc;
+  }
+}
+
+// Forward. Returns h (m, batch, width) and what the backward pass reads:
+// masked (m, steps, batch, width), the state as it enters the gates at each step;
+// kept (m, steps, batch, 4, width): GRU r, z, n, state's part of n; LSTM i, f, g, o;
+// carried (m, steps, batch, 2, width): GRU the state carried in (first slot);
+// LSTM the cell state carried in and tanh of the new cell state.
+std::vector<at::Tensor> forward(const at::Tensor& projected, const at::Tensor& w_state, const at::Tensor& inner,
+                                const at::Tensor& state_mask, bool gru) {
+  TORCH_CHECK(projected.dim() == 5 && projected.is_contiguous() && projected.scalar_type() == at::kFloat,
+              "projected must be a contiguous float tensor (models, steps, batch, gates, width)");
+  const int64_t m = projected.size(0), steps = projected.size(1), batch = projected.size(2),
+                gates = projected.size(3), width = projected.size(4);
+  TORCH_CHECK(gates == (gru ? 3 : 4), "projected has ", gates, " gate blocks");
+  const bool masking = state_mask.numel() > 0;
+  auto w = w_state.contiguous();
+  auto in = gru ? inner.contiguous() : inner;
+  auto mask = masking ? state_mask.contiguous() : state_mask;
+  auto opts = projected.options();
+  auto h = at::zeros({m, batch, width}, opts);
+  auto masked = at::empty({m, steps, batch, width}, opts);
+  auto kept = at::empty({m, steps, batch, 4, width}, opts);
+  auto carried = at::empty({m, steps, batch, 2, width}, opts);
+  auto c = at::zeros({m, batch, width}, opts);
+  auto gh = at::empty({m, batch, gates * width}, opts);
+  const float* P = projected.data_ptr<float>();
+  const float* M = masking ? mask.data_ptr<float>() : nullptr;
+  const float* I = gru ? in.data_ptr<float>() : nullptr;
+  float* H = h.data_ptr<float>();
+  float* C = c.data_ptr<float>();
+  float* Q = masked.data_ptr<float>();
+  float* K = kept.data_ptr<float>();
+  float* R = carried.data_ptr<float>();
+  const float* G = gh.data_ptr<float>();
+  const int64_t row = gates * width;
+  for (int64_t t = 0; t < steps; ++t) {
+    for (int64_t k = 0; k < m; ++k)
+      for (int64_t b = 0; b < batch; ++b) {
+        const float* hk = H + (k * batch + b) * width;
+        float* q = Q + ((k * steps + t) * batch + b) * width;
+        if (masking) {
+          const float* mk = M + (k * batch + b) * width;
+#pragma omp simd
+          for (int64_t i = 0; i < width; ++i) q[i] = hk[i] * mk[i];
+        } else {
+          for (int64_t i = 0; i < width; ++i) q[i] = hk[i];
+        }
+      }
+    at::bmm_out(gh, masked.select(1, t), w);
+    for (int64_t k = 0; k < m; ++k)
+      for (int64_t b = 0; b < batch; ++b) {
+        const float* p = P + ((k * steps + t) * batch + b) * row;
+        const float* g = G + (k * batch + b) * row;
+        float* hk = H + (k * batch + b) * width;
+        float* kk = K + ((k * steps + t) * batch + b) * 4 * width;
+        float* rk = R + ((k * steps + t) * batch + b) * 2 * width;
+        if (gru) {
+          gru_gates(p, g, I + k * width, hk, kk, rk, width);
+        } else {
+          lstm_gates(p, g, C + (k * batch + b) * width, hk, kk, rk, width);
+        }
+      }
+  }
+  return {h, masked, kept, carried};
+}
+
+// Backward, from the gradient dh of the last state: the gradients of projected, w_state
+// and (GRU) inner, the last as (m, 1, width).
+std::vector<at::Tensor> backward(const at::Tensor& dh_last, const at::Tensor& w_state, const at::Tensor& state_mask,
+                                 const at::Tensor& masked, const at::Tensor& kept, const at::Tensor& carried, bool gru) {
+  const int64_t m = masked.size(0), steps = masked.size(1), batch = masked.size(2), width = masked.size(3);
+  const int64_t gates = gru ? 3 : 4, row = gates * width;
+  const bool masking = state_mask.numel() > 0;
+  auto opts = masked.options();
+  auto w_back = w_state.transpose(1, 2).contiguous();
+  auto mask = masking ? state_mask.contiguous() : state_mask;
+  auto d_state = at::empty({m, steps, batch, gates, width}, opts);  // each step's gates, on the state's side
+  auto d_new = gru ? at::empty({m, steps, batch, width}, opts) : at::Tensor();  // GRU: n's, on the input's side
+  auto dh = dh_last.contiguous().clone();
+  auto dc = at::zeros({m, batch, width}, opts);
+  auto d_masked = at::empty({m, batch, width}, opts);
+  float* DH = dh.data_ptr<float>();
+  float* DC = dc.data_ptr<float>();
+  float* DS = d_state.data_ptr<float>();
+  float* DN = gru ? d_new.data_ptr<float>() : nullptr;
+  const float* DM = d_masked.data_ptr<float>();
+  const float* M = masking ? mask.data_ptr<float>() : nullptr;
+  const float* K = kept.data_ptr<float>();
+  const float* R = carried.data_ptr<float>();
+  for (int64_t t = steps - 1; t >= 0; --t) {
+    for (int64_t k = 0; k < m; ++k)
+      for (int64_t b = 0; b < batch; ++b) {
+        const int64_t at = (k * steps + t) * batch + b;
+        const float* kk = K + at * 4 * width;
+        const float* rk = R + at * 2 * width;
+        float* out = DS + at * row;
+        float* dhk = DH + (k * batch + b) * width;
+        if (gru) {
+          float* dn_out = DN + at * width;
+#pragma omp simd
+          for (int64_t i = 0; i < width; ++i) {
+            const float r = kk[i], z = kk[width + i], n = kk[2 * width + i], hn = kk[3 * width + i];
+            const float d = dhk[i];
+            const float dn = d * (1.0f - z) * (1.0f - n * n);
+            out[i] = dn * hn * r * (1.0f - r);
+            out[width + i] = d * (rk[i] - n) * z * (1.0f - z);
+            out[2 * width + i] = dn * r;
+            dn_out[i] = dn;
+            dhk[i] = d * z;  // the carried part; the gates' part is added below
+          }
+        } else {
+          float* dck = DC + (k * batch + b) * width;
+#pragma omp simd
+          for (int64_t i = 0; i < width; ++i) {
+            const float ig = kk[i], fg = kk[width + i], gg = kk[2 * width + i], og = kk[3 * width + i];
+            const float c_in = rk[i], tc = rk[width + i];
+            const float d = dhk[i];
+            const float dcn = dck[i] + d * og * (1.0f - tc * tc);
+            out[i] = dcn * gg * ig * (1.0f - ig);
+            out[width + i] = dcn * c_in * fg * (1.0f - fg);
+            out[2 * width + i] = dcn * ig * (1.0f - gg * gg);
+            out[3 * width + i] = d * tc * og * (1.0f - og);
+            dck[i] = dcn * fg;
+            dhk[i] = 0.0f;
+          }
+        }
+      }
+    at::bmm_out(d_masked, d_state.select(1, t).view({m, batch, row}), w_back);
+    for (int64_t k = 0; k < m; ++k)
+      for (int64_t b = 0; b < batch; ++b) {
+        float* dhk = DH + (k * batch + b) * width;
+        const float* dmk = DM + (k * batch + b) * width;
+        if (masking) {
+          const float* mk = M + (k * batch + b) * width;
+#pragma omp simd
+          for (int64_t i = 0; i < width; ++i) dhk[i] += dmk[i] * mk[i];
+        } else {
+#pragma omp simd
+          for (int64_t i = 0; i < width; ++i) dhk[i] += dmk[i];
+        }
+      }
+  }
+  auto flat = d_state.view({m, steps * batch, row});
+  auto d_w_state = at::bmm(masked.view({m, steps * batch, width}).transpose(1, 2), flat);
+  at::Tensor d_inner = at::empty({0}, opts);
+  if (gru) {  // r scales n's state part only, so n's input part differs
+    d_inner = flat.narrow(2, 2 * width, width).sum(1, true);
+    d_state.select(3, 2).copy_(d_new);  // the state's part is read: the buffer becomes the input's
+  }
+  return {d_state, d_w_state, d_inner};
+}
+
+}  // namespace
+
+TORCH_LIBRARY(topicutils_fused, library) {
+  library.def("forward", &forward);
+  library.def("backward", &backward);
+}
