@@ -8,7 +8,8 @@ Records the wall time and exit code of the whole run and of its phases (set-up, 
 check, quick book, render, tests: the commands ``make`` echoes start them), with the
 commit, so the CI figures in the README come from a file. The clone's virtual
 environment is made from the project's own files, as on a fresh machine (packages come
-from pip's cache where it has them).
+from pip's and uv's caches where they have them), and the compiled recurrence is built in
+a folder of its own.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ def main() -> int:
         parent = Path(scratch)
         subprocess.run(["git", "clone", "--quiet", str(ROOT), str(parent / "main")], check=True)
         (parent / "shared").symlink_to(shared)
-        environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {"CI": "true"}
+        # the compiled recurrence is built afresh too, as on a fresh machine (not found in ~/.cache)
+        environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {
+            "CI": "true", "TORCH_EXTENSIONS_DIR": str(parent / "torch_extensions")}
         start, marks = time.perf_counter(), {"set-up": 0.0}
         process = subprocess.Popen(["bash", ".ci/run"], cwd=parent / "main", env=environment, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
