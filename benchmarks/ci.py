@@ -40,11 +40,11 @@ def main() -> int:
     sys.path.insert(0, str(ROOT))
     from topicutils.profiling import git_commit
 
-    commit = git_commit(ROOT)
     shared = (ROOT.parent / "shared").resolve()
     with tempfile.TemporaryDirectory() as scratch:
         parent = Path(scratch)
         subprocess.run(["git", "clone", "--quiet", str(ROOT), str(parent / "main")], check=True)
+        commit = git_commit(parent / "main")  # what runs: the clone's, never this tree's edits
         (parent / "shared").symlink_to(shared)
         # the compiled recurrence is built afresh too, as on a fresh machine (not found in ~/.cache)
         environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {

@@ -123,7 +123,8 @@ class RecurrentStack(nn.Module):
         if input_mask is not None:
             x = x * input_mask[:, :, None, :]
         x = x.transpose(1, 2).reshape(m, steps * batch, n_inputs)  # step-major: each step's rows are one block
-        w_input = _times(self.w_input[pick], None if units is None else gate_units[:, None]).reshape(m, n_inputs, gates * width)
+        w_input = _times(self.w_input[pick],
+                         None if units is None else gate_units[:, None]).reshape(m, n_inputs, gates * width)
         b_input, b_state = _times(self.b_input[pick], gate_units), _times(self.b_state[pick], gate_units)
         # the state's biases add to the gates as the input's do, so they join them once for every step;
         # all but the GRU's n gate's, which its reset gate scales (it stays with the recurrence)
