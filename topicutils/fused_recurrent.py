@@ -5,11 +5,11 @@ a dozen tensor operations per step. On this book's small networks a batch's time
 mostly to those operations' dispatch and passes over memory, not to the matrix products.
 ``fused_recurrent.cpp`` does the same arithmetic with each step's gates in one loop over
 the units, vectorised by the compiler (the products stay with ATen's ``bmm``). It is built
-on first use by :func:`torch.utils.cpp_extension.load` (g++ and ninja; some seconds, once
-per machine and version of the source, kept in ``$TORCH_EXTENSIONS_DIR``, by default
-``~/.cache/torch_extensions``), for the CPU it runs on (``-march=native``, the build folder
-named by the CPU's instruction sets). The set-up builds it (``python -m
-topicutils.fused_recurrent``), so that parallel workers never race to.
+on first use by :func:`torch.utils.cpp_extension.load` (g++ and ninja; some seconds) for
+the CPU it runs on (``-march=native``), in ``$TORCH_EXTENSIONS_DIR`` (by default
+``~/.cache/torch_extensions``), in a folder named by a hash of the source, the flags, the
+versions of torch and Python and the CPU's instruction sets; later processes load that
+build directly. The set-up builds it (``python -m topicutils.fused_recurrent``).
 
 Where it cannot be built (no compiler), or where ``$TOPICUTILS_FUSED=0`` asks so,
 :func:`available` is false and the Python loop is used. The two agree to float rounding
@@ -44,17 +44,48 @@ def _machine() -> str:
     return hashlib.sha256(f"{platform.machine()} {platform.processor()} {flags}".encode()).hexdigest()[:10]
 
 
-@functools.cache
-def _library() -> bool:
-    """Build (or find built) and load the compiled recurrence; False where it cannot be."""
-    if os.environ.get(FUSED_ENV, "1") == "0":
-        return False
+#: g++'s flags: vectorised for this CPU (no trapping maths lets it if-convert the clamps).
+CFLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-trapping-math", "-fno-tree-loop-distribute-patterns"]
+
+
+def _build_folder() -> Path:
+    """Where this source, these flags, this torch and this CPU's build lives."""
     from torch.utils import cpp_extension
 
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), *CFLAGS, torch.__version__, platform.python_version(),
+                                    _machine()]).encode()).hexdigest()[:12]
+    root = Path(os.environ.get("TORCH_EXTENSIONS_DIR") or cpp_extension.get_default_build_root())
+    return root / f"topicutils_fused_{key}"
+
+
+@functools.cache
+def _library() -> bool:
+    """Load the compiled recurrence, building it first if this machine has no build of
+    this version; False where it cannot be built.
+
+    A finished build is loaded directly. torch's loader is called only to build, one
+    process at a time under a lock that the system releases if its holder dies: torch's
+    own lock is a file that a killed process leaves behind, after which every later load
+    would wait for ever."""
+    if os.environ.get(FUSED_ENV, "1") == "0":
+        return False
+    import fcntl
+
+    from torch.utils import cpp_extension
+
+    folder = _build_folder()
+    library = folder / f"{folder.name}.so"
     try:
-        cpp_extension.load(f"topicutils_fused_{_machine()}", [str(SOURCE)], is_python_module=False, verbose=False,
-                           extra_cflags=["-O3", "-march=native", "-fopenmp-simd", "-fno-trapping-math",
-                                         "-fno-tree-loop-distribute-patterns"])
+        if not library.is_file():
+            folder.mkdir(parents=True, exist_ok=True)
+            with open(folder / "build.lock", "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be building it: wait for it
+                if not library.is_file():
+                    (folder / "lock").unlink(missing_ok=True)  # torch's, left by a build that was killed
+                    cpp_extension.load(folder.name, [str(SOURCE)], extra_cflags=CFLAGS, build_directory=str(folder),
+                                       is_python_module=False, verbose=False)
+                    return True  # torch's loader has loaded it
+        torch.ops.load_library(str(library))
     except (OSError, RuntimeError, ImportError, subprocess.CalledProcessError) as error:  # no compiler, a failed build
         first = str(error).splitlines()[0] if str(error) else ""
         warnings.warn(f"the compiled recurrence ({SOURCE.name}) could not be built, so the slower Python loop "
