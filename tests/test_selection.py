@@ -111,3 +111,30 @@ def test_the_runner_ranks_with_the_selector_it_is_given():
     weights = {k: 1.0 for k in range(100)}  # a parameter long enough for the repr to elide it
     keys = [ExperimentRunner(table, split, selector=SVC(class_weight=weights | {90: w}))._key for w in (1.0, 2.0)]
     assert keys[0]["selector"] != keys[1]["selector"]
+
+
+def test_precomputed_kernels_score_candidates_as_the_rbf_svm_does():
+    from sklearn.svm import SVC
+
+    from topicutils.selection import balanced_folds, cv_score, rbf_cv_scores
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(240, 6)) * [1, 3, 0.2, 1, 1, 5]
+    y = np.digitize(X[:, 0] + X[:, 1] / 3 + rng.normal(size=240), [-0.5, 0.8])  # three classes, unequal
+    folds = balanced_folds(y, 3, random_state=2)
+    for svm in (SVC(), SVC(C=10, gamma="auto"), SVC(gamma=0.3, class_weight="balanced")):
+        for base in ([], [0], [2, 1]):
+            candidates = [c for c in range(6) if c not in base]
+            plain = [cv_score(svm, X[:, base + [c]], y, folds) for c in candidates]
+            np.testing.assert_array_equal(rbf_cv_scores(svm, X, y, folds, base, candidates), plain)
+
+
+def test_a_selection_from_precomputed_kernels_is_the_plain_one(monkeypatch):
+    from topicutils import selection
+
+    rng = np.random.default_rng(6)
+    X = pd.DataFrame(rng.normal(size=(180, 7)), columns=list("abcdefg"))
+    y = np.where(X["b"] - X["e"] + rng.normal(size=180) > 0.3, "x", "y")
+    fast = forward_selection(X, y, 4, cv=3, random_state=3, n_jobs=2)  # the candidates in two chunks
+    monkeypatch.setattr(selection, "_precomputable", lambda estimator, scoring: False)
+    pd.testing.assert_frame_equal(fast, forward_selection(X, y, 4, cv=3, random_state=3))

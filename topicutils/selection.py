@@ -11,6 +11,14 @@ training rows are undersampled to equal class counts once, before the search (an
 undersampler's draw depends on the classes only): what ``cross_val_score`` of an
 undersampler and the SVM in a pipeline would give, without rebuilding both for each of
 the thousands of fits of a search.
+
+With the paper's RBF SVM, most of a candidate's cost was the kernel: libsvm computes it
+anew for every fit and every prediction, over all the features chosen so far.
+:func:`rbf_cv_scores` instead keeps, per fold, the chosen features' squared distances
+between rows and adds one candidate's to them, then trains libsvm on the resulting
+precomputed kernel. It computes the same kernel in another order, so its values can
+differ from libsvm's in the last bit. The predictions and scores are the same on the tests'
+data and on the book's (``tests/test_selection.py``, ``benchmarks/selection.py``).
 """
 
 from __future__ import annotations
@@ -18,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from imblearn.under_sampling import RandomUnderSampler
-from joblib import Parallel, delayed
+from joblib import Parallel, delayed, effective_n_jobs
+from sklearn import config_context
 from sklearn.base import clone
 from sklearn.metrics import get_scorer
 from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
@@ -66,6 +75,54 @@ def cv_score(estimator, X: np.ndarray, y: np.ndarray, folds, scoring: str = "f1_
     return float(np.mean([scorer(clone(estimator).fit(X[train], y[train]), X[val], y[val]) for train, val in folds]))
 
 
+def _gamma(svm: SVC, X: np.ndarray) -> float:
+    """The RBF kernel's ``gamma`` that ``svm`` would use on training rows ``X``."""
+    if svm.gamma == "scale":
+        variance = X.var()
+        return 1.0 / (X.shape[1] * variance) if variance != 0 else 1.0
+    return 1.0 / X.shape[1] if svm.gamma == "auto" else float(svm.gamma)
+
+
+def _precomputable(estimator, scoring: str) -> bool:
+    """Whether candidates can be scored by :func:`rbf_cv_scores`: an RBF SVM, macro F1."""
+    return type(estimator) is SVC and estimator.kernel == "rbf" and scoring == "f1_macro"
+
+
+def rbf_cv_scores(svm: SVC, X: np.ndarray, y: np.ndarray, folds, base: list[int], candidates: list[int]
+                  ) -> np.ndarray:
+    """Mean validation macro F1 of the RBF SVM ``svm`` on the columns ``base + [c]`` of ``X``,
+    for each column ``c`` of ``candidates``: :func:`cv_score` for each, from precomputed kernels."""
+    precomputed = clone(svm).set_params(kernel="precomputed")
+    scores = np.empty((len(folds), len(candidates)))
+    for f, (train, val) in enumerate(folds):
+        rows, n = np.concatenate([train, val]), len(train)
+        chosen = np.zeros((len(rows), n))  # squared distances over the base columns, rows x training rows
+        kernel = np.empty_like(chosen)
+        for column in base:
+            np.subtract(X[rows, column, None], X[None, train, column], out=kernel)
+            chosen += np.square(kernel, out=kernel)
+        for i, column in enumerate(candidates):
+            np.subtract(X[rows, column, None], X[None, train, column], out=kernel)
+            np.square(kernel, out=kernel)
+            kernel += chosen
+            kernel *= -_gamma(svm, X[np.ix_(train, base + [column])])
+            np.exp(kernel, out=kernel)
+            with config_context(assume_finite=True):  # finite by construction: spare checking 2 x 250,000 values
+                model = clone(precomputed).fit(kernel[:n], y[train])
+                scores[f, i] = macro_f1(y[val], model.predict(kernel[n:]))
+    return scores.mean(axis=0)
+
+
+def _candidate_scores(estimator, values, y, folds, base, candidates, scoring, n_jobs) -> np.ndarray:
+    """Mean CV score of each candidate column added to the ``base`` columns."""
+    if _precomputable(estimator, scoring):  # in one chunk per process: each keeps its folds' distances
+        chunks = np.array_split(np.asarray(candidates), min(effective_n_jobs(n_jobs), len(candidates)))
+        return np.concatenate(Parallel(n_jobs=n_jobs)(
+            delayed(rbf_cv_scores)(estimator, values, y, folds, base, [int(c) for c in chunk]) for chunk in chunks))
+    return np.array(Parallel(n_jobs=n_jobs)(
+        delayed(cv_score)(estimator, values[:, base + [c]], y, folds, scoring) for c in candidates))
+
+
 def forward_selection(
     X: pd.DataFrame,  # training rows, already preprocessed
     y,  # their classes
@@ -98,9 +155,8 @@ def forward_selection(
     candidates = [c for c in X.columns[X.nunique() > 1] if c not in chosen]
     for _ in tqdm(range(min(n_features - len(chosen), len(candidates))), desc="forward selection",
                   disable=not progress, leave=False):
-        base = [position[c] for c in chosen]
-        means = np.array(Parallel(n_jobs=n_jobs)(
-            delayed(cv_score)(estimator, values[:, base + [position[c]]], y, folds, scoring) for c in candidates))
+        means = _candidate_scores(estimator, values, y, folds, [position[c] for c in chosen],
+                                  [position[c] for c in candidates], scoring, n_jobs)
         best = int(np.argmax(means))  # ties go to the earlier column, for determinism
         chosen.append(candidates.pop(best))
         scores.append(float(means[best]))

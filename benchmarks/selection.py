@@ -1,0 +1,67 @@
+"""Time the forward selection with the paper's RBF SVM two ways, on the book's data: from
+precomputed kernels (``topicutils.selection.rbf_cv_scores``, what the book runs) and with
+libsvm computing every kernel itself (``cv_score`` per candidate, as before), and check
+that both choose the same features with the same scores.
+
+    python benchmarks/selection.py               # writes benchmarks/results/selection.json
+    python benchmarks/selection.py --steps 5     # shorter
+
+Each task's training rows of the paper's first split (all participants), preprocessed as the
+book does, searched for ``--steps`` features with 5 folds; seconds per search, the commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def main() -> None:
+    from unittest import mock
+
+    from topicutils import selection
+    from topicutils.experiments import Cell, paper_runner
+    from topicutils.paths import PROJECT_ROOT
+    from topicutils.preprocessing import make_preprocessor
+    from topicutils.profiling import git_commit
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=20, help="features to select (the paper's 20)")
+    parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--name", default="selection", help="results file name, without .json")
+    args = parser.parse_args()
+    runner, precomputable = paper_runner(n_jobs=args.n_jobs), selection._precomputable
+    searches = []
+    for task_name in ("three_class", "step1", "step2"):
+        columns = runner.cell_columns(Cell("all", 0, "SVM", (task_name,), "all"), task_name)
+        view, X, y = runner.task_data("all", 0, task_name, columns)
+        preprocessor = make_preprocessor(columns, **runner.scaling("all", 0, task_name, X))
+        prepared = preprocessor.fit_transform(X.iloc[view.train])
+        labels, seconds, tables = y.iloc[view.train].astype(str), {}, {}
+        for way, precompute in (("precomputed kernels", True), ("libsvm's kernels", False)):
+            with mock.patch.object(selection, "_precomputable", lambda e, s, on=precompute: on and precomputable(e, s)):
+                start = time.perf_counter()
+                tables[way] = selection.forward_selection(prepared, labels, args.steps, random_state=view.seed,
+                                                          n_jobs=args.n_jobs)
+                seconds[way] = round(time.perf_counter() - start, 2)
+        fast, plain = tables.values()
+        searches.append(dict(task=task_name, rows=len(prepared), candidates=len(columns), seconds=seconds,
+                             same_features=fast["feature"].tolist() == plain["feature"].tolist(),
+                             same_scores=fast["score"].tolist() == plain["score"].tolist(),
+                             features=fast["feature"].tolist()))
+        print(searches[-1]["task"], seconds, "same" if searches[-1]["same_scores"] else "DIFFERENT")
+    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
+                  cores=os.cpu_count(), n_jobs=args.n_jobs, steps=args.steps, searches=searches)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(f"written {RESULTS / args.name}.json")
+
+
+if __name__ == "__main__":
+    main()
