@@ -128,16 +128,3 @@ def test_classic_models_come_out_as_gridsearchcv_and_a_refit_give_them(name):
     for mine, reference in zip(ours.best_estimators_, refit):
         np.testing.assert_array_equal(mine.predict_proba(X) if name != "SVM" else mine.predict(X),
                                       reference.predict_proba(X) if name != "SVM" else reference.predict(X))
-
-
-def test_a_forest_of_k_trees_is_the_first_k_trees_of_a_larger_one():
-    from sklearn.datasets import make_classification
-    from sklearn.ensemble import RandomForestClassifier
-
-    from topicutils.search import forest_prefix
-
-    X, y = make_classification(300, 8, random_state=0)
-    large = RandomForestClassifier(n_estimators=40, max_depth=4, random_state=3).fit(X, y)
-    small = RandomForestClassifier(n_estimators=15, max_depth=4, random_state=3).fit(X, y)
-    np.testing.assert_array_equal(forest_prefix(large, 15).predict_proba(X), small.predict_proba(X))
-    assert len(large.estimators_) == 40  # the larger forest is left whole

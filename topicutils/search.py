@@ -15,9 +15,9 @@ fold models. The fits themselves are trained as cheaply as each kind of model al
 - the torch networks (LSTM, GRU, MLP), many at once as stacked networks
   (:func:`topicutils.stacked.fit_together`), each stopped early on its validation fold;
 - random forests once per fold and setting of the other parameters, at the grid's largest
-  ``n_estimators``: a forest of k trees is exactly the first k trees of a larger forest
-  with the same seed (scikit-learn draws the trees' seeds in sequence, which is also what
-  makes ``warm_start`` equivalent to fitting at once);
+  ``n_estimators`` and ``max_depth``, the other forests cut from that one
+  (:mod:`topicutils.forests`: the same trees, where they are the same, and the others
+  grown again);
 - anything else one fit at a time, the fits of one fold together.
 
 The chosen setting and the fold models are those ``GridSearchCV`` followed by a refit on
@@ -26,7 +26,6 @@ the same folds would give (``tests/test_search.py`` checks it).
 
 from __future__ import annotations
 
-import copy
 from collections import defaultdict
 
 import numpy as np
@@ -36,6 +35,7 @@ from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import ParameterGrid, check_cv
 
 from topicutils.evaluate import macro_f1
+from topicutils.forests import fit_forests, shares_depths
 from topicutils.profiling import timed
 from topicutils.stacked import fit_together
 
@@ -137,24 +137,6 @@ def fit_each(estimators, datasets, progress: bool = False):
     return [e.fit(X, y) for e, (X, y, _, _) in zip(estimators, datasets)]
 
 
-def forest_prefix(forest: RandomForestClassifier, n_trees: int) -> RandomForestClassifier:
-    """The forest of the first ``n_trees`` trees of a fitted forest: the same model as a
-    forest fitted with ``n_estimators=n_trees`` and the same seed and data."""
-    part = copy.copy(forest)
-    part.estimators_ = forest.estimators_[:n_trees]
-    part.n_estimators = n_trees
-    return part
-
-
-def fit_forests(estimators, datasets, progress: bool = False):
-    """Fit random forests that differ only in ``n_estimators`` (and share their data) by
-    fitting the largest once and cutting the others from it."""
-    largest = max(estimators, key=lambda e: e.n_estimators)
-    X, y = datasets[0][:2]
-    largest.fit(X, y)
-    return [forest_prefix(largest, e.n_estimators) for e in estimators]
-
-
 def _trainings(jobs) -> list[tuple]:
     """Group the fits into units of training: ``(function, job indices, cost)``."""
     groups = defaultdict(list)
@@ -164,7 +146,8 @@ def _trainings(jobs) -> list[tuple]:
             settings = (repr(estimator.get_params()[p]) for p in estimator.stack_by)
             key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, n_classes)
         elif isinstance(estimator, RandomForestClassifier):
-            others = {k: v for k, v in estimator.get_params().items() if k != "n_estimators"}
+            cut = {"n_estimators", "max_depth"} if shares_depths(estimator) else {"n_estimators"}
+            others = {k: v for k, v in estimator.get_params().items() if k not in cut}
             key = (fit_forests, id(data), repr(sorted(others.items())))
         else:
             key = (fit_each, id(data))
