@@ -140,15 +140,12 @@ def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data
     # and from the command line: a labelled recording extracted, then replayed from its folder
     synthetic.synthetic_session(tmp_path / "recordings" / "lab-02", n_utterances=6)
     saved = robot.save(tmp_path / "robot.skops")
-    command = [sys.executable, "-m", "topicutils"]
-    extracted = subprocess.run(command + ["extract", str(tmp_path / "recordings" / "lab-02"), "--out",
-                                          str(tmp_path / "lab-data")], capture_output=True, text=True)
-    assert extracted.returncode == 0, extracted.stderr
-    replayed = subprocess.run(command + ["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--model", str(saved)],
-                              capture_output=True, text=True)
+    assert cli.main(["extract", str(tmp_path / "recordings" / "lab-02"), "--out", str(tmp_path / "lab-data")]) == 0
+    replayed = subprocess.run([sys.executable, "-m", "topicutils", "replay", "lab-02", "--data", str(tmp_path / "lab-data"),
+                               "--model", str(saved)], capture_output=True, text=True)  # the command's own start-up
     assert replayed.returncode == 0, replayed.stderr
     assert json.loads(replayed.stdout.split("model: ")[1].splitlines()[0])["utterances"] == 6
-    # the errors, in this process (the command's own start-up is proven above)
+    # the errors, in this process
     assert cli.main(["replay", "lab-03", "--data", str(tmp_path / "lab-data"), "--model", str(saved)]) == 2
     missing = capsys.readouterr().err
     assert "lab-03" in missing and "lab-data" in missing
