@@ -136,5 +136,7 @@ def test_a_selection_from_precomputed_kernels_is_the_plain_one(monkeypatch):
     X = pd.DataFrame(rng.normal(size=(180, 7)), columns=list("abcdefg"))
     y = np.where(X["b"] - X["e"] + rng.normal(size=180) > 0.3, "x", "y")
     fast = forward_selection(X, y, 4, cv=3, random_state=3, n_jobs=2)  # the candidates in two chunks
+    monkeypatch.setattr(selection, "rbf_cv_scores", lambda *args: pytest.fail("the plain path took the kernels"))
+    assert selection._precomputable(selection.SVC(), "f1_macro")
     monkeypatch.setattr(selection, "_precomputable", lambda estimator, scoring: False)
     pd.testing.assert_frame_equal(fast, forward_selection(X, y, 4, cv=3, random_state=3))

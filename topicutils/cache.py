@@ -19,8 +19,8 @@ from pathlib import Path
 
 #: Modules whose code decides what a cell computes (presentation modules are left out, so
 #: that a change to a plot or a table does not throw the computed cells away).
-COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "forests", "fused_recurrent", "mlp",
-                     "models", "preprocessing", "recurrent", "sampling", "search", "selection", "sequences", "splits",
+COMPUTING_MODULES = ("baselines", "dataset", "evaluate", "experiments", "features", "forests", "fused_recurrent", "kernels",
+                     "mlp", "models", "preprocessing", "recurrent", "sampling", "search", "selection", "sequences", "splits",
                      "stacked", "tasks")
 #: Compiled sources beside a module, part of its fingerprint (as text: no syntax tree here).
 COMPILED_SOURCES = {"fused_recurrent": "fused_recurrent.cpp"}

@@ -18,6 +18,8 @@ fold models. The fits themselves are trained as cheaply as each kind of model al
   ``n_estimators`` and ``max_depth``, the other forests cut from that one
   (:mod:`topicutils.forests`: the same trees, where they are the same, and the others
   grown again);
+- RBF SVMs once per fold and ``gamma`` on a precomputed kernel, the chosen setting's fold
+  models fitted plainly (:mod:`topicutils.kernels`);
 - anything else one fit at a time, the fits of one fold together.
 
 The chosen setting and the fold models are those ``GridSearchCV`` followed by a refit on
@@ -36,6 +38,7 @@ from sklearn.model_selection import ParameterGrid, check_cv
 
 from topicutils.evaluate import macro_f1
 from topicutils.forests import fit_forests, shares_depths
+from topicutils.kernels import KernelFit, fit_svms, precomputable
 from topicutils.profiling import timed
 from topicutils.stacked import fit_together
 
@@ -87,7 +90,7 @@ class FoldGridSearchCV(BaseEstimator):
                 raise ValueError(f"grid key {key!r}: only the last step's parameters ({name}__...) can be searched")
         y = np.asarray(y)
         stackable = hasattr(final, "_new_stack")
-        self.folds_, self.fold_steps_, self._val_data, jobs = [], [], [], []
+        self.folds_, self.fold_steps_, self._fit_data, self._val_data, jobs = [], [], [], [], []
         for train, val in check_cv(self.cv, y, classifier=True).split(X, y):
             steps = [(n, clone(s)) for n, s in self.estimator.steps[:-1]]
             X_fit, y_fit = _fit_steps(steps, X.iloc[train], y[train])
@@ -99,6 +102,7 @@ class FoldGridSearchCV(BaseEstimator):
                      for s in self.settings_]
             self.folds_.append((train, val))
             self.fold_steps_.append(steps)
+            self._fit_data.append(data[:2])
             self._val_data.append((X_val, y[val]))
         return jobs
 
@@ -111,7 +115,7 @@ class FoldGridSearchCV(BaseEstimator):
         scores = np.empty((len(self.folds_), n_settings))
         for f, (X_val, y_val) in enumerate(self._val_data):
             for s in range(n_settings):
-                scores[f, s] = macro_f1(y_val, fitted[f * n_settings + s].predict(X_val))
+                scores[f, s] = macro_f1(y_val, _validation_predictions(fitted[f * n_settings + s], X_val))
         mean = scores.mean(axis=0)
         self.best_index_ = int(np.argmax(mean))  # the first of equals, as GridSearchCV
         self.best_params_, self.best_score_ = self.settings_[self.best_index_], float(mean[self.best_index_])
@@ -122,14 +126,26 @@ class FoldGridSearchCV(BaseEstimator):
                                for f in range(len(self.folds_))])
             self.cv_results_["mean_epochs"] = epochs.mean(axis=0)
         name = self.estimator.steps[-1][0]
-        self.best_estimators_ = [Pipeline(steps + [(name, fitted[f * n_settings + self.best_index_])])
+        self.best_estimators_ = [Pipeline(steps + [(name, _fold_model(fitted[f * n_settings + self.best_index_],
+                                                                      self._fit_data[f]))])
                                  for f, steps in enumerate(self.fold_steps_)]
-        del self._val_data  # the validation folds' rows: no longer needed
+        del self._fit_data, self._val_data  # the folds' rows: no longer needed
         return self
 
     def fit(self, X, y) -> FoldGridSearchCV:
         """Run the search on rows ``X`` and classes ``y``."""
         return fit_searches([self], [(X, y)], n_jobs=self.n_jobs, progress=self.progress)[0]
+
+
+def _validation_predictions(fitted, X_val) -> np.ndarray:
+    """A fit's predictions on its fold's validation rows (made already by a kernel fit)."""
+    return fitted.validation_predictions if isinstance(fitted, KernelFit) else fitted.predict(X_val)
+
+
+def _fold_model(fitted, data):
+    """The fold model to keep: the fit itself, or for a kernel fit the plain SVM of its
+    setting fitted on the fold's training rows."""
+    return clone(fitted.svm).fit(*data) if isinstance(fitted, KernelFit) else fitted
 
 
 def fit_each(estimators, datasets, progress: bool = False):
@@ -145,6 +161,9 @@ def _trainings(jobs) -> list[tuple]:
             n_classes = len(np.unique(data[1]))  # members of a stack share their classes (not their inputs)
             settings = (repr(estimator.get_params()[p]) for p in estimator.stack_by)
             key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, n_classes)
+        elif precomputable(estimator):
+            others = {k: v for k, v in estimator.get_params().items() if k not in ("C", "gamma")}
+            key = (fit_svms, id(data), repr(sorted(others.items())))
         elif isinstance(estimator, RandomForestClassifier):
             cut = {"n_estimators", "max_depth"} if shares_depths(estimator) else {"n_estimators"}
             others = {k: v for k, v in estimator.get_params().items() if k not in cut}
@@ -177,14 +196,14 @@ def fit_searches(searches, data, n_jobs=None, progress: bool = False):
         owners += [k] * len(prepared)
     units = _trainings(jobs)
     model = type(jobs[0][0]).__name__ if jobs else ""
-    with timed("grid search fits", model=model, fits=len(jobs)):
+    with timed("grid search fits", model=model, fits=len(jobs)):  # with the refits of kernel fits' fold models
         trained = Parallel(n_jobs=n_jobs)(
             delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
             for function, members, _ in units)
-    fitted = [None] * len(jobs)
-    for (_, members, _), estimators in zip(units, trained):
-        for j, estimator in zip(members, estimators):
-            fitted[j] = estimator
-    for k, search in enumerate(searches):
-        search.finish([f for f, owner in zip(fitted, owners) if owner == k])
+        fitted = [None] * len(jobs)
+        for (_, members, _), estimators in zip(units, trained):
+            for j, estimator in zip(members, estimators):
+                fitted[j] = estimator
+        for k, search in enumerate(searches):
+            search.finish([f for f, owner in zip(fitted, owners) if owner == k])
     return searches

@@ -35,6 +35,7 @@ from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
 from topicutils.evaluate import macro_f1
+from topicutils.kernels import precomputable, rbf_gamma
 
 
 def selected_set_size(top_k: int, quick: bool) -> int:
@@ -75,17 +76,9 @@ def cv_score(estimator, X: np.ndarray, y: np.ndarray, folds, scoring: str = "f1_
     return float(np.mean([scorer(clone(estimator).fit(X[train], y[train]), X[val], y[val]) for train, val in folds]))
 
 
-def _gamma(svm: SVC, X: np.ndarray) -> float:
-    """The RBF kernel's ``gamma`` that ``svm`` would use on training rows ``X``."""
-    if svm.gamma == "scale":
-        variance = X.var()
-        return 1.0 / (X.shape[1] * variance) if variance != 0 else 1.0
-    return 1.0 / X.shape[1] if svm.gamma == "auto" else float(svm.gamma)
-
-
 def _precomputable(estimator, scoring: str) -> bool:
     """Whether candidates can be scored by :func:`rbf_cv_scores`: an RBF SVM, macro F1."""
-    return type(estimator) is SVC and estimator.kernel == "rbf" and scoring == "f1_macro"
+    return precomputable(estimator) and scoring == "f1_macro"
 
 
 def rbf_cv_scores(svm: SVC, X: np.ndarray, y: np.ndarray, folds, base: list[int], candidates: list[int]
@@ -105,7 +98,7 @@ def rbf_cv_scores(svm: SVC, X: np.ndarray, y: np.ndarray, folds, base: list[int]
             np.subtract(X[rows, column, None], X[None, train, column], out=kernel)
             np.square(kernel, out=kernel)
             kernel += chosen
-            kernel *= -_gamma(svm, X[np.ix_(train, base + [column])])
+            kernel *= -rbf_gamma(svm, X[np.ix_(train, base + [column])])
             np.exp(kernel, out=kernel)
             with config_context(assume_finite=True):  # finite by construction: spare checking 2 x 250,000 values
                 model = clone(precomputed).fit(kernel[:n], y[train])
