@@ -76,7 +76,8 @@ def main() -> None:
             estimators, data = _fold(runner, model(name), task_name, grid)
             alone_seconds, alone = _median_seconds(lambda: [clone(e).fit(*data[:2]) for e in estimators], args.repeats)
             if name == "SVM":  # and the validation rows' predictions, as the kernel fits make them
-                alone_seconds += _median_seconds(lambda: [e.predict(data[2]) for e in alone], args.repeats)[0]
+                alone_seconds = round(alone_seconds + _median_seconds(lambda: [e.predict(data[2]) for e in alone],
+                                                                      args.repeats)[0], 3)
             if name == "RF":
                 seconds, ours = _median_seconds(lambda: fit_forests(estimators, [data]), args.repeats)
                 same = all(np.array_equal(a.predict_proba(data[2]), o.predict_proba(data[2])) for a, o in zip(alone, ours))
