@@ -140,3 +140,10 @@ def test_a_selection_from_precomputed_kernels_is_the_plain_one(monkeypatch):
     assert selection._precomputable(selection.SVC(), "f1_macro")
     monkeypatch.setattr(selection, "_precomputable", lambda estimator, scoring: False)
     pd.testing.assert_frame_equal(fast, forward_selection(X, y, 4, cv=3, random_state=3))
+
+
+def test_a_selection_refuses_missing_values_and_names_their_columns():
+    X = pd.DataFrame(np.random.default_rng(7).normal(size=(60, 3)), columns=["a", "b", "c"])
+    X.loc[4, "b"] = np.nan
+    with pytest.raises(ValueError, match=r"\['b'\] hold NaN"):
+        forward_selection(X, np.repeat(["x", "y"], 30), 2, cv=3)

@@ -142,6 +142,10 @@ def forward_selection(
     y = np.unique(np.asarray(y), return_inverse=True)[1]
     folds = balanced_folds(y, cv, random_state, balance, groups)
     values = X.to_numpy(dtype=float)
+    if not np.isfinite(values).all():  # the precomputed kernels would take them silently
+        bad = list(X.columns[~np.isfinite(values).all(axis=0)])
+        raise ValueError(f"forward selection needs finite features; {bad[:5]} hold NaN or infinite values: "
+                         "preprocess the rows first (topicutils.preprocessing imputes them)")
     position = {c: i for i, c in enumerate(X.columns)}
     chosen: list[str] = [] if start is None else list(start["feature"])
     scores: list[float] = [] if start is None else list(start["score"])
