@@ -10,7 +10,7 @@ import torch
 from sklearn.base import clone
 
 from topicutils.preprocessing import SequenceScaler
-from topicutils.recurrent import RecurrentClassifier, RecurrentStack, VariationalRecurrent, to_tensor
+from topicutils.recurrent import GATES, RecurrentClassifier, RecurrentStack, VariationalRecurrent, to_tensor
 from topicutils.sequences import sequence_column, wide_sequences
 from topicutils.stacked import _MaskedAdam, dropout_mask, fit_together
 
@@ -175,6 +175,39 @@ def test_the_masked_optimiser_is_adam_and_leaves_members_out_untouched():
         torch.testing.assert_close(stacked[k], reference[k].detach())
 
 
+def test_the_compiled_optimiser_step_is_the_tensor_operations_bit_for_bit():
+    """The compiled Adam step gives the values of the tensor operations exactly, for every
+    member or some, with a parameter that has no gradient, over steps whose moments grow."""
+    _require_compiled()
+    generator = torch.Generator().manual_seed(5)
+    shapes = [(4, 7, 3), (4, 6), (4, 2, 33)]  # 93 values a member: vector loops end with a remainder
+    start = [torch.randn(shape, generator=generator) for shape in shapes]
+    runs = {}
+    for compiled in (False, True):
+        params = [torch.nn.Parameter(t.clone()) for t in start]
+        optimiser = _MaskedAdam(params, torch.tensor([1e-3, 3e-3, 1e-2, 0.1]), compiled=compiled)
+        draw = torch.Generator().manual_seed(6)
+        for step in range(25):
+            for k, p in enumerate(params):
+                p.grad = None if (k == 1 and step % 3 == 0) else torch.randn(p.shape, generator=draw) * (step + 1)
+            optimiser.step(torch.tensor([0, 1, 2, 3] if step % 2 else [1, 3]))
+        runs[compiled] = [p.detach() for p in params] + [optimiser.first, optimiser.second]
+    assert not torch.equal(runs[True][0], start[0])
+    for python, compiled in zip(runs[False], runs[True]):
+        assert torch.equal(compiled, python)
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_a_pass_without_gradients_runs_a_few_members_at_a_time_to_the_same_logits(cell):
+    stack = RecurrentStack(4, [3, 8, 5], 2, cell, [torch.Generator().manual_seed(k) for k in range(3)])
+    x = torch.randn(3, 40, 17, 4, generator=torch.Generator().manual_seed(7))
+    whole = stack(x).detach()  # with gradients: every member at once
+    stack.chunk_values = 17 * 40 * GATES[cell] * 8 * 2  # two members a pass
+    with torch.no_grad():
+        assert torch.equal(stack(x), whole)
+        assert torch.equal(stack(x[[2, 0]], members=[2, 0]), whole[[2, 0]])
+
+
 def test_padded_units_of_a_stack_stay_silent():
     stack = RecurrentStack(4, [3, 8], 2, "lstm", [torch.Generator().manual_seed(k) for k in range(2)])
     x = torch.randn(2, 5, 17, 4)
@@ -284,3 +317,25 @@ def test_the_compiled_recurrence_is_the_python_loop_with_recurrent_dropout(cell,
         results.append([h.detach()] + [t.grad for t in inputs])
     for python, compiled in zip(*results):
         torch.testing.assert_close(compiled, python, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+@pytest.mark.parametrize("masked", [True, False])
+def test_the_compiled_last_state_without_gradients_is_the_differentiable_one(cell, masked):
+    """Where no gradient is asked for, the compiled recurrence keeps nothing for a backward
+    pass (member by member) and gives the last state that the differentiable pass gives."""
+    from topicutils.fused_recurrent import FusedUnrolled, last_state
+
+    _require_compiled()
+    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(4)
+    members, steps, batch, width = 4, 17, 37, 10
+    projected = torch.randn(members, steps, batch, gates, width, generator=generator)
+    w_state = 0.4 * torch.randn(members, width, gates * width, generator=generator)
+    inner = torch.randn(members, 1, width, generator=generator) if cell == "gru" else None
+    mask = dropout_mask((members, batch, width), 0.3, generator) if masked else None
+    kept = FusedUnrolled.apply(projected.requires_grad_(), w_state, inner, mask, cell)
+    assert kept.requires_grad
+    with torch.no_grad():
+        alone = last_state(projected, w_state, inner, mask, cell)
+    assert not alone.requires_grad
+    torch.testing.assert_close(alone, kept.detach(), rtol=1e-6, atol=1e-6)

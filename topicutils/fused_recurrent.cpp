@@ -77,13 +77,59 @@ __attribute__((noinline)) void lstm_gates(const float* __restrict p, const float
   }
 }
 
+// The last state only (m, batch, width), keeping nothing for a backward pass: member by
+// member, so that one step's state and gates stay in cache however many rows there are.
+at::Tensor last_state(const at::Tensor& projected, const at::Tensor& w, const at::Tensor& inner,
+                      const at::Tensor& mask, bool gru) {
+  const int64_t m = projected.size(0), steps = projected.size(1), batch = projected.size(2),
+                gates = projected.size(3), width = projected.size(4), row = gates * width;
+  const bool masking = mask.numel() > 0;
+  auto opts = projected.options();
+  auto h = at::zeros({m, batch, width}, opts);
+  auto c = at::zeros({batch, width}, opts);
+  auto q = at::empty({batch, width}, opts);
+  auto gh = at::empty({batch, row}, opts);
+  auto scratch = at::empty({6 * width}, opts);  // one row's kept and carried values, not kept
+  const float* P = projected.data_ptr<float>();
+  const float* M = masking ? mask.data_ptr<float>() : nullptr;
+  const float* I = gru ? inner.data_ptr<float>() : nullptr;
+  const float* G = gh.data_ptr<float>();
+  float* Q = q.data_ptr<float>();
+  float* S = scratch.data_ptr<float>();
+  for (int64_t k = 0; k < m; ++k) {
+    float* H = h.data_ptr<float>() + k * batch * width;
+    float* C = c.data_ptr<float>();
+    if (!gru) c.zero_();
+    for (int64_t t = 0; t < steps; ++t) {
+      if (masking) {
+        const float* mk = M + k * batch * width;
+#pragma omp simd
+        for (int64_t j = 0; j < batch * width; ++j) Q[j] = H[j] * mk[j];
+      } else {
+        for (int64_t j = 0; j < batch * width; ++j) Q[j] = H[j];
+      }
+      at::mm_out(gh, q, w[k]);
+      for (int64_t b = 0; b < batch; ++b) {
+        const float* p = P + ((k * steps + t) * batch + b) * row;
+        if (gru) {
+          gru_gates(p, G + b * row, I + k * width, H + b * width, S, S + 4 * width, width);
+        } else {
+          lstm_gates(p, G + b * row, C + b * width, H + b * width, S, S + 4 * width, width);
+        }
+      }
+    }
+  }
+  return h;
+}
+
 // Forward. Returns h (m, batch, width) and what the backward pass reads:
 // masked (m, steps, batch, width), the state as it enters the gates at each step;
 // kept (m, steps, batch, 4, width): GRU r, z, n, state's part of n; LSTM i, f, g, o;
-// carried (m, steps, batch, 2, width): GRU the state carried in (first slot);
-// LSTM the cell state carried in and tanh of the new cell state.
+// carried (m, steps, batch, slots, width): GRU (one slot) the state carried in;
+// LSTM (two) the cell state carried in and tanh of the new cell state.
+// With keep false, only h (the others are empty), as last_state computes it.
 std::vector<at::Tensor> forward(const at::Tensor& projected, const at::Tensor& w_state, const at::Tensor& inner,
-                                const at::Tensor& state_mask, bool gru) {
+                                const at::Tensor& state_mask, bool gru, bool keep) {
   TORCH_CHECK(projected.dim() == 5 && projected.is_contiguous() && projected.scalar_type() == at::kFloat,
               "projected must be a contiguous float tensor (models, steps, batch, gates, width)");
   const int64_t m = projected.size(0), steps = projected.size(1), batch = projected.size(2),
@@ -94,10 +140,15 @@ std::vector<at::Tensor> forward(const at::Tensor& projected, const at::Tensor& w
   auto in = gru ? inner.contiguous() : inner;
   auto mask = masking ? state_mask.contiguous() : state_mask;
   auto opts = projected.options();
+  if (!keep) {
+    auto none = at::empty({0}, opts);
+    return {last_state(projected, w, in, mask, gru), none, none, none};
+  }
+  const int64_t slots = gru ? 1 : 2;
   auto h = at::zeros({m, batch, width}, opts);
   auto masked = at::empty({m, steps, batch, width}, opts);
   auto kept = at::empty({m, steps, batch, 4, width}, opts);
-  auto carried = at::empty({m, steps, batch, 2, width}, opts);
+  auto carried = at::empty({m, steps, batch, slots, width}, opts);
   auto c = at::zeros({m, batch, width}, opts);
   auto gh = at::empty({m, batch, gates * width}, opts);
   const float* P = projected.data_ptr<float>();
@@ -130,7 +181,7 @@ std::vector<at::Tensor> forward(const at::Tensor& projected, const at::Tensor& w
         const float* g = G + (k * batch + b) * row;
         float* hk = H + (k * batch + b) * width;
         float* kk = K + ((k * steps + t) * batch + b) * 4 * width;
-        float* rk = R + ((k * steps + t) * batch + b) * 2 * width;
+        float* rk = R + ((k * steps + t) * batch + b) * slots * width;
         if (gru) {
           gru_gates(p, g, I + k * width, hk, kk, rk, width);
         } else {
@@ -146,7 +197,7 @@ std::vector<at::Tensor> forward(const at::Tensor& projected, const at::Tensor& w
 std::vector<at::Tensor> backward(const at::Tensor& dh_last, const at::Tensor& w_state, const at::Tensor& state_mask,
                                  const at::Tensor& masked, const at::Tensor& kept, const at::Tensor& carried, bool gru) {
   const int64_t m = masked.size(0), steps = masked.size(1), batch = masked.size(2), width = masked.size(3);
-  const int64_t gates = gru ? 3 : 4, row = gates * width;
+  const int64_t gates = gru ? 3 : 4, row = gates * width, slots = gru ? 1 : 2;
   const bool masking = state_mask.numel() > 0;
   auto opts = masked.options();
   auto w_back = w_state.transpose(1, 2).contiguous();
@@ -169,7 +220,7 @@ std::vector<at::Tensor> backward(const at::Tensor& dh_last, const at::Tensor& w_
       for (int64_t b = 0; b < batch; ++b) {
         const int64_t at = (k * steps + t) * batch + b;
         const float* kk = K + at * 4 * width;
-        const float* rk = R + at * 2 * width;
+        const float* rk = R + at * slots * width;
         float* out = DS + at * row;
         float* dhk = DH + (k * batch + b) * width;
         if (gru) {
@@ -227,9 +278,80 @@ std::vector<at::Tensor> backward(const at::Tensor& dh_last, const at::Tensor& w_
   return {d_state, d_w_state, d_inner};
 }
 
+// One Adam step of topicutils.stacked._MaskedAdam for the members given, in two passes over
+// each member's values: params[j] and grads[j] (undefined or empty: no gradient, read as
+// zero) are (members, ...); first and second the moments as one (members, values) table;
+// step_size and root_correction one value per member stepped. Each element is computed
+// by the operations, in the order and with the single roundings, of the tensor operations
+// it replaces (the fused multiply-adds of lerp and addcmul, no other contraction), and the
+// square roots by ATen's own sqrt over the same table: its last few values, past the last
+// full vector, come from another routine that is not always rounded alike. So the two
+// agree bit for bit.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+void adam(const std::vector<at::Tensor>& params, const std::vector<at::Tensor>& grads, const at::Tensor& first,
+          const at::Tensor& second, const at::Tensor& members, const at::Tensor& step_size,
+          const at::Tensor& root_correction, double beta1, double beta2, double eps) {
+  TORCH_CHECK(params.size() == grads.size(), "one gradient (or an empty tensor) per parameter");
+  TORCH_CHECK(first.is_contiguous() && second.is_contiguous(), "the moments must be contiguous");
+  const auto index = members.to(at::kLong).contiguous();
+  const auto steps = step_size.to(at::kFloat).contiguous(), roots = root_correction.to(at::kFloat).contiguous();
+  const int64_t stepped = index.numel(), total = first.size(1);
+  const bool every = stepped == first.size(0);  // every member, in order (as _MaskedAdam steps them)
+  const float weight = static_cast<float>(1.0 - beta1), b2 = static_cast<float>(beta2),
+              rest = static_cast<float>(1.0 - beta2), e = static_cast<float>(eps);
+  float* F = first.data_ptr<float>();
+  float* S = second.data_ptr<float>();
+  const int64_t* K = index.data_ptr<int64_t>();
+  std::vector<int64_t> sizes(params.size());
+  for (size_t j = 0; j < params.size(); ++j) {
+    TORCH_CHECK(params[j].is_contiguous() && params[j].scalar_type() == at::kFloat, "parameter ", j,
+                " must be a contiguous float tensor");
+    TORCH_CHECK(!grads[j].defined() || grads[j].numel() == 0 || grads[j].is_contiguous(), "gradient ", j,
+                " must be contiguous");
+    sizes[j] = params[j].numel() / params[j].size(0);
+  }
+  for (int64_t s = 0; s < stepped; ++s) {  // the moments
+    const int64_t k = K[s];
+    int64_t offset = 0;
+    for (size_t j = 0; j < params.size(); ++j) {
+      const int64_t n = sizes[j];
+      const bool has = grads[j].defined() && grads[j].numel() > 0;
+      const float* g = has ? grads[j].data_ptr<float>() + k * n : nullptr;
+      float* m = F + k * total + offset;
+      float* v = S + k * total + offset;
+#pragma omp simd
+      for (int64_t i = 0; i < n; ++i) {
+        const float gi = has ? g[i] : 0.0f;
+        m[i] = __builtin_fmaf(weight, gi - m[i], m[i]);
+        v[i] = __builtin_fmaf(rest * gi, gi, v[i] * b2);
+      }
+      offset += n;
+    }
+  }
+  const auto root_v = at::sqrt(every ? second : second.index_select(0, index));  // row s: member K[s]
+  const float* Q = root_v.data_ptr<float>();
+  for (int64_t s = 0; s < stepped; ++s) {  // the step
+    const int64_t k = K[s];
+    const float size = steps.data_ptr<float>()[s], root = roots.data_ptr<float>()[s];
+    int64_t offset = 0;
+    for (size_t j = 0; j < params.size(); ++j) {
+      const int64_t n = sizes[j];
+      float* p = params[j].data_ptr<float>() + k * n;
+      const float* m = F + k * total + offset;
+      const float* q = Q + s * total + offset;
+#pragma omp simd
+      for (int64_t i = 0; i < n; ++i) p[i] = p[i] - size * m[i] / (q[i] / root + e);
+      offset += n;
+    }
+  }
+}
+#pragma GCC pop_options
+
 }  // namespace
 
 TORCH_LIBRARY(topicutils_fused, library) {
   library.def("forward", &forward);
   library.def("backward", &backward);
+  library.def("adam", &adam);
 }

@@ -1,4 +1,5 @@
-"""The stacked LSTM/GRU recurrence compiled: each step's element-wise work in one pass.
+"""The stacked LSTM/GRU recurrence compiled: each step's element-wise work in one pass
+(and the stacked networks' optimiser step).
 
 :class:`topicutils.recurrent._Unrolled` runs the recurrence and its backward pass as about
 a dozen tensor operations per step. On this book's small networks a batch's time goes
@@ -10,6 +11,12 @@ the CPU it runs on (``-march=native``), in ``$TORCH_EXTENSIONS_DIR`` (by default
 ``~/.cache/torch_extensions``), in a folder named by a hash of the source, the flags, the
 versions of torch and Python and the CPU's instruction sets; later processes load that
 build directly. The set-up builds it (``python -m topicutils.fused_recurrent``).
+
+A pass without gradients (a validation or prediction pass, :func:`last_state`) keeps
+nothing for a backward pass and runs member by member, so that its state stays in cache
+however many rows it has. The same library holds the optimiser step of every stacked
+network (LSTM, GRU and MLP, :class:`topicutils.stacked._MaskedAdam`): one compiled pass
+over each member's values instead of a dozen tensor operations, equal to them bit for bit.
 
 Where it cannot be built (no compiler), or where ``$TOPICUTILS_FUSED=0`` asks so,
 :func:`available` is false and the Python loop is used. The two agree to float rounding
@@ -100,6 +107,20 @@ def available() -> bool:
     return _library()
 
 
+def last_state(projected, w_state, inner, state_mask, cell) -> torch.Tensor:
+    """The last state of a stacked LSTM or GRU layer, the arguments as
+    :func:`topicutils.recurrent.unroll` takes them; differentiable where a gradient is
+    asked for (:class:`FusedUnrolled`), else computed without keeping anything for a
+    backward pass, member by member (a validation or prediction pass over many rows)."""
+    if torch.is_grad_enabled() and any(t is not None and t.requires_grad for t in (projected, w_state, inner)):
+        return FusedUnrolled.apply(projected, w_state, inner, state_mask, cell)
+    gru = cell == "gru"
+    empty = projected.new_empty(0)
+    inner = inner.reshape(inner.shape[0], -1).contiguous() if gru else empty
+    mask = empty if state_mask is None else state_mask.contiguous()
+    return torch.ops.topicutils_fused.forward(projected.contiguous(), w_state, inner, mask, gru, False)[0]
+
+
 class FusedUnrolled(torch.autograd.Function):
     """:class:`topicutils.recurrent._Unrolled` with the compiled loops: the last state of
     a stacked LSTM or GRU layer, and its backward pass through time."""
@@ -110,7 +131,7 @@ class FusedUnrolled(torch.autograd.Function):
         empty = projected.new_empty(0)
         inner = inner.reshape(inner.shape[0], -1).contiguous() if gru else empty
         mask = empty if state_mask is None else state_mask.contiguous()
-        h, masked, kept, carried = torch.ops.topicutils_fused.forward(projected.contiguous(), w_state, inner, mask, gru)
+        h, masked, kept, carried = torch.ops.topicutils_fused.forward(projected.contiguous(), w_state, inner, mask, gru, True)
         ctx.gru = gru
         ctx.save_for_backward(w_state, mask, masked, kept, carried)
         return h

@@ -107,6 +107,11 @@ class RecurrentStack(nn.Module):
         """Hidden size of the padded state (the largest member's)."""
         return self.units.shape[1]
 
+    #: Values of the input projection (steps × rows × gates × width) that a pass without
+    #: gradients computes at a time: it runs a few members at once, so that a validation or
+    #: prediction pass over many rows stays in cache instead of filling hundreds of MB.
+    chunk_values = 1 << 19
+
     def forward(self, x: torch.Tensor, input_mask=None, state_mask=None, members=None) -> torch.Tensor:
         """Logits (models, batch, classes) of sequences ``x`` (models, batch, steps, inputs).
 
@@ -114,6 +119,17 @@ class RecurrentStack(nn.Module):
         (models, batch, width) the previous state where it enters the gates, the same at
         every step. ``members`` (indices) runs only those members, on the leading axis of ``x``.
         """
+        m, batch, steps, _ = x.shape
+        per_member = steps * batch * GATES[self.cell] * self.width
+        if torch.is_grad_enabled() or torch.jit.is_tracing() or m * per_member <= self.chunk_values:
+            return self._logits(x, input_mask, state_mask, members)
+        ids = torch.arange(len(self.hidden_sizes)) if members is None else torch.as_tensor(members)
+        size = max(1, self.chunk_values // per_member)
+        return torch.cat([self._logits(x[k:k + size], None if input_mask is None else input_mask[k:k + size],
+                                       None if state_mask is None else state_mask[k:k + size], ids[k:k + size])
+                          for k in range(0, m, size)])
+
+    def _logits(self, x, input_mask, state_mask, members) -> torch.Tensor:
         pick = slice(None) if members is None else members
         # zero for the padded units of every gate; a stack of one hidden size has none to mask
         units = self.units[pick] if min(self.hidden_sizes) < max(self.hidden_sizes) else None
@@ -137,7 +153,7 @@ class RecurrentStack(nn.Module):
         if torch.jit.is_tracing():  # an export (ONNX) records the Python loop's operations
             h = unroll(projected, w_state, inner, state_mask, self.cell)[0]
         elif fused_recurrent.available():
-            h = fused_recurrent.FusedUnrolled.apply(projected, w_state, inner, state_mask, self.cell)
+            h = fused_recurrent.last_state(projected, w_state, inner, state_mask, self.cell)
         elif torch.is_grad_enabled():
             h = _Unrolled.apply(projected, w_state, inner, state_mask, self.cell)
         else:

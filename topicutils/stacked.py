@@ -33,6 +33,8 @@ from sklearn.utils.validation import check_is_fitted
 from torch import nn
 from tqdm.auto import tqdm
 
+from topicutils import fused_recurrent
+
 
 def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
     """Inverted-dropout mask: 0 with probability ``rate``, else 1 / (1 − rate)."""
@@ -47,10 +49,14 @@ class _MaskedAdam:
     count and learning rate, and a member that sits a step out is left exactly as it was
     (a plain optimiser would still move it by its momentum). The moments of all parameters
     are one (members, values) table, so a step is a dozen operations however many
-    parameters there are (each element computed as a per-parameter loop would)."""
+    parameters there are (each element computed as a per-parameter loop would), or, with
+    ``compiled`` (by default wherever :mod:`topicutils.fused_recurrent` is built), one
+    compiled pass over them that gives the same values bit for bit."""
 
-    def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
+    def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8,
+                 compiled: bool | None = None):
         self.params = list(params)
+        self.compiled = fused_recurrent.available() if compiled is None else compiled
         self.learning_rates, self.betas, self.eps = learning_rates, betas, eps
         self.steps = torch.zeros(len(learning_rates))
         sizes = [p[0].numel() for p in self.params]
@@ -67,6 +73,11 @@ class _MaskedAdam:
         steps = self.steps[pick]
         step_size = self.learning_rates[pick] / (1 - beta1 ** steps)
         root_correction = (1 - beta2 ** steps).sqrt()
+        if self.compiled:  # the same arithmetic: one pass over each member's values
+            grads = [p.new_empty(0) if p.grad is None else p.grad.contiguous() for p in self.params]
+            torch.ops.topicutils_fused.adam(self.params, grads, self.first, self.second, members, step_size,
+                                            root_correction, beta1, beta2, self.eps)
+            return
         grad = torch.cat([(torch.zeros_like(p) if p.grad is None else p.grad).reshape(len(p), -1)
                           for p in self.params], 1)[pick]
         m = self.first[pick].lerp_(grad, 1 - beta1)
@@ -234,7 +245,7 @@ def fit_together(estimators, datasets, progress: bool = False):
         stack.eval()
         members = torch.tensor(running)
         with torch.no_grad():
-            logits = stack(val_x[members], members=members)
+            logits = stack(val_x, members=None) if len(running) == m else stack(val_x[members], members=members)
             losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), val_y[members].reshape(-1),
                                                  reduction="none").view(len(running), -1)
             val_loss = (losses * val_weight[members]).sum(dim=1).numpy()
