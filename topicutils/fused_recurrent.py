@@ -15,7 +15,7 @@ build directly. The set-up builds it (``python -m topicutils.fused_recurrent``).
 A pass without gradients (a validation or prediction pass, :func:`last_state`) keeps
 nothing for a backward pass and runs member by member, so that its state stays in cache
 however many rows it has. The same library holds the optimiser step of every stacked
-network (LSTM, GRU and MLP, :class:`topicutils.stacked._MaskedAdam`): one compiled pass
+network (LSTM, GRU and MLP, :class:`topicutils.stacked._MaskedAdam`): two compiled passes
 over each member's values instead of a dozen tensor operations, equal to them bit for bit.
 
 Where it cannot be built (no compiler), or where ``$TOPICUTILS_FUSED=0`` asks so,
@@ -76,14 +76,14 @@ def _library() -> bool:
     would wait for ever."""
     if os.environ.get(FUSED_ENV, "1") == "0":
         return False
-    import fcntl
-
     from torch.utils import cpp_extension
 
     folder = _build_folder()
     library = folder / f"{folder.name}.so"
     try:
         if not library.is_file():
+            import fcntl  # POSIX only: elsewhere this fails as a build would, and the Python loop is used
+
             folder.mkdir(parents=True, exist_ok=True)
             with open(folder / "build.lock", "w") as lock:
                 fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be building it: wait for it

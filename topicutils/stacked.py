@@ -50,8 +50,8 @@ class _MaskedAdam:
     (a plain optimiser would still move it by its momentum). The moments of all parameters
     are one (members, values) table, so a step is a dozen operations however many
     parameters there are (each element computed as a per-parameter loop would), or, with
-    ``compiled`` (by default wherever :mod:`topicutils.fused_recurrent` is built), one
-    compiled pass over them that gives the same values bit for bit."""
+    ``compiled`` (by default wherever :mod:`topicutils.fused_recurrent` is built), two
+    compiled passes over them that give the same values bit for bit."""
 
     def __init__(self, params, learning_rates: torch.Tensor, betas=(0.9, 0.999), eps=1e-8,
                  compiled: bool | None = None):
@@ -73,7 +73,7 @@ class _MaskedAdam:
         steps = self.steps[pick]
         step_size = self.learning_rates[pick] / (1 - beta1 ** steps)
         root_correction = (1 - beta2 ** steps).sqrt()
-        if self.compiled:  # the same arithmetic: one pass over each member's values
+        if self.compiled:  # the same arithmetic, in two passes over each member's values
             grads = [p.new_empty(0) if p.grad is None else p.grad.contiguous() for p in self.params]
             torch.ops.topicutils_fused.adam(self.params, grads, self.first, self.second, members, step_size,
                                             root_correction, beta1, beta2, self.eps)
