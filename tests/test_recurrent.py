@@ -293,6 +293,17 @@ def test_the_unrolled_backward_pass_matches_finite_differences_with_recurrent_dr
     assert torch.autograd.gradcheck(call, inputs)
 
 
+def _recurrence_inputs(cell, seed, members, batch, width, masked):
+    """Random arguments of the recurrence (as :func:`topicutils.recurrent.unroll` takes
+    them) over 17 steps, and the generator that drew them."""
+    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(seed)
+    projected = torch.randn(members, 17, batch, gates, width, generator=generator)
+    w_state = 0.4 * torch.randn(members, width, gates * width, generator=generator)
+    inner = torch.randn(members, 1, width, generator=generator) if cell == "gru" else None
+    mask = dropout_mask((members, batch, width), 0.3, generator) if masked else None
+    return projected, w_state, inner, mask, generator
+
+
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
 @pytest.mark.parametrize("masked", [True, False])
 def test_the_compiled_recurrence_is_the_python_loop_with_recurrent_dropout(cell, masked):
@@ -302,13 +313,8 @@ def test_the_compiled_recurrence_is_the_python_loop_with_recurrent_dropout(cell,
     from topicutils.recurrent import _Unrolled
 
     _require_compiled()
-    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(3)
-    members, steps, batch, width = 3, 17, 5, 12
-    projected = torch.randn(members, steps, batch, gates, width, generator=generator)
-    w_state = 0.4 * torch.randn(members, width, gates * width, generator=generator)
-    inner = torch.randn(members, 1, width, generator=generator) if cell == "gru" else None
-    mask = dropout_mask((members, batch, width), 0.3, generator) if masked else None
-    upstream = torch.randn(members, batch, width, generator=generator)
+    projected, w_state, inner, mask, generator = _recurrence_inputs(cell, 3, 3, 5, 12, masked)
+    upstream = torch.randn(3, 5, 12, generator=generator)
     results = []
     for function in (_Unrolled, FusedUnrolled):
         inputs = [t.clone().requires_grad_() for t in (projected, w_state, inner) if t is not None]
@@ -327,12 +333,7 @@ def test_the_compiled_last_state_without_gradients_is_the_differentiable_one(cel
     from topicutils.fused_recurrent import FusedUnrolled, last_state
 
     _require_compiled()
-    gates, generator = {"lstm": 4, "gru": 3}[cell], torch.Generator().manual_seed(4)
-    members, steps, batch, width = 4, 17, 37, 10
-    projected = torch.randn(members, steps, batch, gates, width, generator=generator)
-    w_state = 0.4 * torch.randn(members, width, gates * width, generator=generator)
-    inner = torch.randn(members, 1, width, generator=generator) if cell == "gru" else None
-    mask = dropout_mask((members, batch, width), 0.3, generator) if masked else None
+    projected, w_state, inner, mask, _ = _recurrence_inputs(cell, 4, 4, 37, 10, masked)
     kept = FusedUnrolled.apply(projected.requires_grad_(), w_state, inner, mask, cell)
     assert kept.requires_grad
     with torch.no_grad():
