@@ -208,6 +208,38 @@ def test_a_pass_without_gradients_runs_a_few_members_at_a_time_to_the_same_logit
         assert torch.equal(stack(x[[2, 0]], members=[2, 0]), whole[[2, 0]])
 
 
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+@pytest.mark.parametrize("masked", [True, False])
+@pytest.mark.parametrize("members", [None, [0, 2]])
+def test_the_compiled_training_step_is_autograds_bit_for_bit(cell, masked, members):
+    """Losses and every gradient of the compiled step equal those of the forward pass, the
+    row-weighted cross-entropy and autograd, exactly: for every member or some, with and
+    without dropout masks (as fit_together steps a stack)."""
+    _require_compiled()
+    generator = torch.Generator().manual_seed(8)
+    stack = RecurrentStack(5, [6, 6, 6], 3, cell, [torch.Generator().manual_seed(k) for k in range(3)])
+    all_x = torch.randn(60, 17, 5, generator=generator)
+    stepped = 3 if members is None else len(members)
+    index = torch.randint(0, 60, (stepped, 7), generator=generator)
+    targets = torch.randint(0, 3, (stepped * 7,), generator=generator)
+    weight = torch.full((stepped, 7), 1 / 7)
+    masks = (dropout_mask((stepped, 7, 5), 0.3, generator), dropout_mask((stepped, 7, 6), 0.3, generator)) \
+        if masked else (None, None)
+    chosen = None if members is None else torch.tensor(members)
+    logits = stack(all_x[index], *masks, members=chosen)
+    losses = torch.nn.functional.cross_entropy(logits.reshape(-1, 3), targets, reduction="none").view(stepped, -1)
+    expected = (losses * weight).sum(dim=1)
+    expected.sum().backward()
+    grads = [p.grad.clone() for p in stack.parameters()]
+    for p in stack.parameters():
+        p.grad = None
+    compiled = stack.compiled_step(all_x, index, *masks, targets, weight, chosen)
+    assert torch.equal(compiled, expected.detach())
+    for name, p, grad in zip(("w_input", "b_input", "w_state", "b_state", "w_output", "b_output"), stack.parameters(), grads):
+        assert p.grad.shape == grad.shape and torch.equal(p.grad, grad), name
+    assert RecurrentStack(5, [6, 8], 3, cell).compiled_step(all_x, index[:2], None, None, targets[:14], weight[:2]) is None
+
+
 def test_padded_units_of_a_stack_stay_silent():
     stack = RecurrentStack(4, [3, 8], 2, "lstm", [torch.Generator().manual_seed(k) for k in range(2)])
     x = torch.randn(2, 5, 17, 4)

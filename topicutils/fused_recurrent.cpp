@@ -17,8 +17,10 @@ namespace {
 
 // exp in plain arithmetic (Cephes' expf: a degree-5 polynomial on a range reduced by
 // powers of two), so that the compiler vectorises the loops that call it, which it cannot
-// do with the library's std::exp; within a few ulp of it over the range kept.
-inline float exp_(float x) {
+// do with the library's std::exp; within a few ulp of it over the range kept. Always
+// inlined: left to its heuristics, g++ stopped inlining it once train_step grew the file,
+// and the gate loops ran one value at a time instead of a vector at a time.
+__attribute__((always_inline)) inline float exp_(float x) {
   x = x < -87.0f ? -87.0f : x;
   x = x > 88.0f ? 88.0f : x;
   // the nearest power of two: rounded as a positive number, truncation being its floor
@@ -34,8 +36,8 @@ inline float exp_(float x) {
   const float y = p * r * r + r + 1.0f;
   return y * __builtin_bit_cast(float, (n + 127) << 23);
 }
-inline float sigmoid(float x) { return 1.0f / (1.0f + exp_(-x)); }
-inline float tanh_(float x) { return 1.0f - 2.0f / (exp_(2.0f * x) + 1.0f); }
+__attribute__((always_inline)) inline float sigmoid(float x) { return 1.0f / (1.0f + exp_(-x)); }
+__attribute__((always_inline)) inline float tanh_(float x) { return 1.0f - 2.0f / (exp_(2.0f * x) + 1.0f); }
 
 // One row of one step's gates: the new state (and cell state) in place, and what the
 // backward pass reads (kept, carried: see forward).
@@ -348,10 +350,76 @@ void adam(const std::vector<at::Tensor>& params, const std::vector<at::Tensor>& 
 }
 #pragma GCC pop_options
 
+// One training step of a stack of LSTM or GRU layers of one hidden size with their output
+// layers (topicutils.recurrent.RecurrentStack), as topicutils.stacked.fit_together takes it
+// with autograd: the rows all_x[index] (members stepped, batch) with their dropout masks
+// (input_mask (members, batch, inputs), state_mask (members, batch, width), or empty),
+// classes targets (members·batch) and loss weights weight (members, batch). params are the
+// stack's w_input, b_input, w_state, b_state, w_output, b_output; members the members
+// stepped, or empty for every one. Returns each stepped member's loss and the gradient of
+// each parameter, of its full size (zero for members not stepped). Every value is the one
+// autograd gives: the same ATen operations on the same operands, in the same layouts, and
+// the pieces that autograd sums with zeros (slices, an index) put in place.
+std::vector<at::Tensor> train_step(const at::Tensor& all_x, const at::Tensor& index, const at::Tensor& input_mask,
+                                   const at::Tensor& state_mask, const at::Tensor& targets, const at::Tensor& weight,
+                                   const std::vector<at::Tensor>& params, const at::Tensor& members, bool gru) {
+  TORCH_CHECK(params.size() == 6, "the six parameters of a RecurrentStack");
+  const bool pick = members.numel() > 0;
+  const auto take = [&](const at::Tensor& p) { return pick ? p.index({members}) : p; };
+  // forward, as RecurrentStack._logits (one hidden size: no padded units to mask)
+  auto x = all_x.index({index});
+  if (input_mask.numel() > 0) x = x * input_mask.unsqueeze(2);
+  const int64_t M = x.size(0), batch = x.size(1), steps = x.size(2), n_in = x.size(3);
+  const int64_t gates = params[0].size(2), width = params[0].size(3), row = gates * width;
+  x = x.transpose(1, 2).reshape({M, steps * batch, n_in});
+  const auto w_input = take(params[0]).reshape({M, n_in, row});
+  const auto b_input = take(params[1]), b_state = take(params[3]);
+  const auto inner = gru ? b_state.select(1, 2).contiguous() : at::empty({0}, x.options());
+  const auto bias = gru ? at::cat({b_input.narrow(1, 0, 2) + b_state.narrow(1, 0, 2), b_input.narrow(1, 2, 1)}, 1)
+                        : b_input + b_state;
+  auto projected = at::baddbmm(bias.reshape({M, 1, row}), x, w_input).view({M, steps, batch, gates, width});
+  const auto w_state = take(params[2]).reshape({M, width, row});
+  const auto mask = state_mask.numel() > 0 ? state_mask.contiguous() : state_mask;
+  auto pass = forward(projected, w_state, inner, mask, gru, true);  // h, masked, kept, carried
+  projected.reset();  // freed where autograd frees it, so that later buffers reuse its memory
+  const auto w_output = take(params[4]);
+  const auto logits = at::bmm(pass[0], w_output) + take(params[5]).unsqueeze(1);
+  // the loss, as torch.nn.functional.cross_entropy(reduction="none") weighted per row and summed
+  const int64_t classes = logits.size(2);
+  const auto flat = logits.reshape({-1, classes});
+  const auto log_p = at::log_softmax(flat, 1, flat.scalar_type());
+  const auto nll = at::nll_loss_forward(log_p, targets, {}, at::Reduction::None, -100);
+  const auto per_member = (std::get<0>(nll).view({M, -1}) * weight).sum(1);
+  // backward, as autograd runs it from per_member.sum()
+  const auto d_losses = weight.reshape({-1}).contiguous();  // one times each row's weight
+  const auto d_log_p = at::nll_loss_backward(d_losses, log_p, targets, {}, at::Reduction::None, -100, std::get<1>(nll));
+  const auto d_logits = at::_log_softmax_backward_data(d_log_p, log_p, 1, flat.scalar_type()).view({M, batch, classes});
+  const auto d_b_output = d_logits.sum({1}, true).squeeze(1);
+  const auto d_h = d_logits.bmm(w_output.transpose(1, 2));
+  const auto d_w_output = pass[0].transpose(1, 2).bmm(d_logits);
+  auto through = backward(d_h, w_state, mask, pass[1], pass[2], pass[3], gru);  // projected, w_state, inner
+  pass.resize(1);  // what the backward pass read
+  const auto d_projected = through[0].view({M, steps * batch, row});
+  const auto d_w_input = x.transpose(1, 2).bmm(d_projected);
+  const auto d_bias = d_projected.sum({1}, true).view({M, gates, width});
+  auto d_b_state = d_bias.clone();
+  if (gru) d_b_state.select(1, 2).copy_(through[2].squeeze(1));  // n's bias on the state's side: its own gradient
+  const std::vector<at::Tensor> grads = {d_w_input, d_bias, through[1], d_b_state, d_w_output, d_b_output};
+  std::vector<at::Tensor> out = {per_member};
+  for (size_t j = 0; j < grads.size(); ++j) {
+    auto sizes = params[j].sizes().vec();
+    sizes[0] = M;
+    const auto grad = grads[j].reshape(sizes);
+    out.push_back(pick ? at::zeros_like(params[j]).index_put_({members}, grad, true) : grad);
+  }
+  return out;
+}
+
 }  // namespace
 
 TORCH_LIBRARY(topicutils_fused, library) {
   library.def("forward", &forward);
   library.def("backward", &backward);
   library.def("adam", &adam);
+  library.def("train_step", &train_step);
 }

@@ -16,7 +16,11 @@ A pass without gradients (a validation or prediction pass, :func:`last_state`) k
 nothing for a backward pass and runs member by member, so that its state stays in cache
 however many rows it has. The same library holds the optimiser step of every stacked
 network (LSTM, GRU and MLP, :class:`topicutils.stacked._MaskedAdam`): two compiled passes
-over each member's values instead of a dozen tensor operations, equal to them bit for bit.
+over each member's values instead of a dozen tensor operations, equal to them bit for bit;
+and a recurrent stack's whole training step (``train_step``,
+:meth:`topicutils.recurrent.RecurrentStack.compiled_step`): forward pass, weighted
+cross-entropy and backward pass in one call, with the ATen operations autograd would run,
+so that its losses and gradients are autograd's bit for bit.
 
 Where it cannot be built (no compiler), or where ``$TOPICUTILS_FUSED=0`` asks so,
 :func:`available` is false and the Python loop is used. The two agree to float rounding

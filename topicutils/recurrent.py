@@ -161,6 +161,28 @@ class RecurrentStack(nn.Module):
         w_output = _times(self.w_output[pick], None if units is None else units[:, :, None])
         return torch.bmm(h, w_output) + self.b_output[pick][:, None]
 
+    def compiled_step(self, all_x, index, input_mask, state_mask, targets, weight, members=None):
+        """One training step in one compiled call (:mod:`topicutils.fused_recurrent`): set
+        every parameter's gradient and return each stepped member's loss, the values that
+        :meth:`forward`, the row-weighted cross-entropy and autograd give, bit for bit.
+
+        The rows are ``all_x[index]`` (``index``: members × batch), with the masks as
+        :meth:`forward` takes them, classes ``targets`` (members·batch) and loss weights
+        ``weight`` (members × batch). None where it does not apply (members of different
+        hidden sizes, or no compiled library): then train through :meth:`forward`."""
+        if min(self.hidden_sizes) < max(self.hidden_sizes) or not fused_recurrent.available():
+            return None
+        params = [self.w_input, self.b_input, self.w_state, self.b_state, self.w_output, self.b_output]
+        empty = all_x.new_empty(0)
+        with torch.no_grad():
+            out = torch.ops.topicutils_fused.train_step(
+                all_x, index, empty if input_mask is None else input_mask, empty if state_mask is None else state_mask,
+                targets, weight, params, torch.empty(0, dtype=torch.long) if members is None else members,
+                self.cell == "gru")
+        for p, grad in zip(params, out[1:]):
+            p.grad = grad
+        return out[0]
+
     def member(self, k: int) -> RecurrentStack:
         """A stack of one: a copy of member ``k`` at its own hidden size and inputs."""
         h, own = self.hidden_sizes[k], self.input_widths[k]

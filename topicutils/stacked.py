@@ -229,17 +229,22 @@ def fit_together(estimators, datasets, progress: bool = False):
             members = ids[active]
             if len(active) == len(running):  # a slice reads the plan without copying it
                 active = slice(None)
-            index = plan.index[active, step]
+            index, subset = plan.index[active, step], None if len(members) == m else members
             masks = (None, None) if plan.input_mask is None else (plan.input_mask[active, step], plan.state_mask[active, step])
-            logits = stack(all_x[index], *masks, members=None if len(members) == m else members)
-            losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
-                                                 reduction="none").view(len(members), -1)
-            per_member = (losses * plan.weight[active, step]).sum(dim=1)
-            if hasattr(stack, "penalty"):  # e.g. an L2 penalty, per row of the batch
-                per_member = per_member + stack.penalty(None if len(members) == m else members) / plan.count[active, step]
-            for p in stack.parameters():
-                p.grad = None
-            per_member.sum().backward()
+            per_member = None
+            if hasattr(stack, "compiled_step"):  # the same step in one call, where the stack has one
+                per_member = stack.compiled_step(all_x, index, *masks, all_y[index].reshape(-1),
+                                                 plan.weight[active, step], subset)
+            if per_member is None:
+                logits = stack(all_x[index], *masks, members=subset)
+                losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
+                                                     reduction="none").view(len(members), -1)
+                per_member = (losses * plan.weight[active, step]).sum(dim=1)
+                if hasattr(stack, "penalty"):  # e.g. an L2 penalty, per row of the batch
+                    per_member = per_member + stack.penalty(subset) / plan.count[active, step]
+                for p in stack.parameters():
+                    p.grad = None
+                per_member.sum().backward()
             optimiser.step(members)
             train_loss[members.numpy()] += (per_member.detach() * plan.count[active, step]).numpy()
         stack.eval()
