@@ -118,11 +118,17 @@ def last_state(projected, w_state, inner, state_mask, cell) -> torch.Tensor:
     backward pass, member by member (a validation or prediction pass over many rows)."""
     if torch.is_grad_enabled() and any(t is not None and t.requires_grad for t in (projected, w_state, inner)):
         return FusedUnrolled.apply(projected, w_state, inner, state_mask, cell)
+    projected, inner, mask, gru = _op_arguments(projected, inner, state_mask, cell)
+    return torch.ops.topicutils_fused.forward(projected, w_state, inner, mask, gru, False)[0]
+
+
+def _op_arguments(projected, inner, state_mask, cell):
+    """The compiled forward's arguments: contiguous, with empty tensors for what is absent."""
     gru = cell == "gru"
     empty = projected.new_empty(0)
     inner = inner.reshape(inner.shape[0], -1).contiguous() if gru else empty
     mask = empty if state_mask is None else state_mask.contiguous()
-    return torch.ops.topicutils_fused.forward(projected.contiguous(), w_state, inner, mask, gru, False)[0]
+    return projected.contiguous(), inner, mask, gru
 
 
 class FusedUnrolled(torch.autograd.Function):
@@ -131,11 +137,8 @@ class FusedUnrolled(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, projected, w_state, inner, state_mask, cell):
-        gru = cell == "gru"
-        empty = projected.new_empty(0)
-        inner = inner.reshape(inner.shape[0], -1).contiguous() if gru else empty
-        mask = empty if state_mask is None else state_mask.contiguous()
-        h, masked, kept, carried = torch.ops.topicutils_fused.forward(projected.contiguous(), w_state, inner, mask, gru, True)
+        projected, inner, mask, gru = _op_arguments(projected, inner, state_mask, cell)
+        h, masked, kept, carried = torch.ops.topicutils_fused.forward(projected, w_state, inner, mask, gru, True)
         ctx.gru = gru
         ctx.save_for_backward(w_state, mask, masked, kept, carried)
         return h

@@ -109,7 +109,7 @@ class RecurrentStack(nn.Module):
 
     #: Values of the input projection (steps × rows × gates × width) that a pass without
     #: gradients computes at a time: it runs a few members at once, so that a validation or
-    #: prediction pass over many rows stays in cache instead of filling hundreds of MB.
+    #: prediction pass over many rows stays in cache instead of one tensor of every member's rows.
     chunk_values = 1 << 19
 
     def forward(self, x: torch.Tensor, input_mask=None, state_mask=None, members=None) -> torch.Tensor:
