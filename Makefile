@@ -1,7 +1,8 @@
 # The two commands of the README, for a fresh machine:
 #   make book   set up, fetch the data, execute every notebook, build the HTML book
 #   make test   set up, fetch the data, run the tests
-# Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2,
+# Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2 (processes of a notebook's
+#          experiments), NOTEBOOK_JOBS=2 (notebooks executed at once; 1: one after the other),
 #          FRESH=1 (forget cached experiment results first; they are keyed by data,
 #          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy),
 #          PARAMS="-p N_SEEDS 2" (more parameters for every notebook),
@@ -12,6 +13,7 @@ VENV ?= .venv
 QUICK ?= 0
 FRESH ?= 0
 N_JOBS ?=
+NOTEBOOK_JOBS ?= 2
 PYTEST_ARGS ?=
 
 BIN := $(abspath $(VENV))/bin
@@ -22,7 +24,8 @@ DASK_SCHEDULER ?=
 ifneq ($(DASK_SCHEDULER),)
 export TOPICUTILS_SCHEDULER := $(DASK_SCHEDULER)
 endif
-EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) $(PARAMS)
+EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) \
+                 --jobs $(NOTEBOOK_JOBS) $(PARAMS)
 
 .PHONY: book notebooks html data test benchmark lab clean espeak
 

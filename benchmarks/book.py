@@ -5,6 +5,7 @@ work per kind (grid searches per model, selections, SHAP, …), with the git com
     python benchmarks/book.py                  # the full protocol (5 seeds, full grids)
     python benchmarks/book.py --only 01_data 02_features --name try
     python benchmarks/book.py --only 09_generalization --cache ~/cache09   # reuse a kept cache
+    python benchmarks/book.py --quick --jobs 2  # two notebooks at a time, as CI builds it
 
 Each notebook is executed with papermill as ``make book`` does, into ``book/notebooks/``,
 with an empty experiment cache shared by the chapters (as in a fresh build) and
@@ -16,6 +17,9 @@ per seed), with the commit and the fingerprint of the computing modules. ``--cac
 runs on a cache that is kept (and may hold cells of an earlier run at the same code
 fingerprint, which are read back, not recomputed): the record is then as honest, the
 timings are not those of a cold build, and the report says which cache it used.
+``--jobs N`` executes N notebooks at a time (``python -m topicutils.execute --jobs``); each
+chapter's seconds are then its own wall time, beside others, and ``total_seconds`` is the
+wall time of them all.
 """
 
 from __future__ import annotations
@@ -37,12 +41,13 @@ GLANCE = "00_reproduction"
 
 
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
-                 cache: Path | None = None) -> dict:
+                 cache: Path | None = None, jobs: int = 1) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``
     after every chapter (``"complete": false`` until every computing chapter has run), so a
     stopped profile keeps what it measured. The front page, which reads a run's record,
-    runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one."""
-    from topicutils.execute import EXECUTED_DIR, execute_notebook, notebook_sources
+    runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
+    ``jobs``: notebooks executed at a time."""
+    from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
@@ -54,7 +59,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     # built here, once, before the kernels would each try; the report says which recurrence ran
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
-                  date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
+                  date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, jobs=jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
                   python=platform.python_version(), complete=False, chapters={},
                   cache="empty" if cache is None else f"kept: {cache}")
 
@@ -62,7 +67,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         # the numbers every finished chapter recorded (topicutils.results): the run's record
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
-        report.update(total_seconds=round(sum(report["chapters"].values()), 1),
+        report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
         path.write_text(json.dumps(report, indent=2) + "\n")
 
@@ -71,17 +76,21 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         spans = scratch / "profile.jsonl"
         os.environ.update(TOPICUTILS_CACHE=str(cache or scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(spans)})
-        glance = [s for s in sources if s.stem == GLANCE]  # it reads the record: it runs last, on this run's
-        for source in [s for s in sources if s.stem != GLANCE] + glance:
-            if source.stem == GLANCE:
-                report["complete"] = only is None  # every chapter that computes has run
-                save(spans)
-            start = time.perf_counter()
-            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb",
-                             parameters | ({"RECORD": str(path)} if source.stem == GLANCE else {}))
-            report["chapters"][source.stem] = round(time.perf_counter() - start, 1)
+
+        def done(source: Path, seconds: float) -> None:
+            report["chapters"][source.stem] = round(seconds, 1)
             print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
             save(spans)
+
+        began = time.perf_counter()
+        execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs, done=done,
+                          progress=False)
+        report["complete"] = only is None  # every chapter that computes has run
+        for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
+            save(spans)
+            start = time.perf_counter()
+            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters | {"RECORD": str(path)})
+            done(source, time.perf_counter() - start)
         if render:
             start = time.perf_counter()
             subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
@@ -96,6 +105,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the quick variant (QUICK=True)")
     parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=1, help="notebooks executed at a time (default 1)")
     parser.add_argument("--only", nargs="*", help="notebook stems to run (default: all)")
     parser.add_argument("--render", action="store_true", help="also time the HTML build")
     parser.add_argument("--param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
@@ -113,7 +123,8 @@ def main() -> None:
             extra[name] = json.loads(text)
         except json.JSONDecodeError:
             extra[name] = text
-    report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache)
+    report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,
+                          jobs=args.jobs)
     print(f"total {report['total_seconds']} s; written {path}")
 
 

@@ -3,7 +3,9 @@
 :func:`atomic_write` writes to a private temporary file beside the target and renames it
 into place, so an interrupted run or a concurrent reader never sees a partial file; the
 runner's cells, the notebooks' records and the parsed sequences are all written through
-it. :func:`code_fingerprint` hashes the code of the modules that compute results
+it. :func:`computing` lets processes that need one cached value wait for the one that
+computes it, instead of computing it again (two notebooks run at once share cells).
+:func:`code_fingerprint` hashes the code of the modules that compute results
 (comments and docstrings aside), so that a cached result never outlives the code that
 computed it.
 """
@@ -14,8 +16,11 @@ import ast
 import hashlib
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock
 
 #: Modules whose code decides what a cell computes (presentation modules are left out, so
 #: that a change to a plot or a table does not throw the computed cells away).
@@ -46,6 +51,19 @@ def atomic_json(path: Path, payload, **dumps) -> None:
     """Write ``payload`` as JSON to ``path`` atomically (``dumps``: options of :func:`json.dumps`)."""
     text = json.dumps(payload, **({"default": str} | dumps))
     atomic_write(path, lambda partial: partial.write_text(text))
+
+
+@contextmanager
+def computing(path: Path) -> Iterator[None]:
+    """Hold the lock of the cached file ``path`` while computing it: another process that
+    computes the same file waits until it is written, then reads it. A process may take a
+    lock it already holds. Locks follow the order their callers nest them in, so two
+    processes never wait on each other (:mod:`topicutils.experiments`)."""
+    path = Path(path)
+    lock = path.parent / "locks" / f"{path.name}.lock"  # beside, in their own folder; they may stay
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(lock, is_singleton=True):
+        yield
 
 
 def _code(source: str) -> str:

@@ -6,7 +6,10 @@ Every run is a fresh one: nothing is reused from an earlier execution, so a chan
 ``topicutils`` always shows in the book. A run of every notebook leaves a record
 (``book/notebooks/run.json``: parameters, a fingerprint of the sources, where the results
 went), with which the notebook tests check that run instead of executing the notebooks
-again (:func:`recorded_run`).
+again (:func:`recorded_run`). ``--jobs 2`` executes two notebooks at a time, each in its
+own kernel: one chapter's serial stretches (its imports, plots, a single fit) leave a core
+idle that the other uses. The chapters share the experiment cache, and a cell that two of
+them need is computed by one while the other waits for it (:func:`topicutils.cache.computing`).
 """
 
 from __future__ import annotations
@@ -15,14 +18,18 @@ import argparse
 import ast
 import hashlib
 import json
+import multiprocessing
 import os
 import sys
 import tempfile
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import jupytext
 import papermill
+from tqdm.auto import tqdm
 
 from topicutils.paths import CACHE_ENV, DATA_ENV, PROJECT_ROOT, RESULTS_ENV, results_dir
 
@@ -113,6 +120,48 @@ def execute_notebook(
     return output
 
 
+def _timed_execution(source: Path, output: Path, parameters: dict[str, Any]) -> float:
+    """Execute a notebook (:func:`execute_notebook`); return its wall time in seconds."""
+    start = time.perf_counter()
+    execute_notebook(source, output, parameters)
+    return time.perf_counter() - start
+
+
+def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[str, Any], jobs: int = 1,
+                      done=None, progress: bool = True) -> None:
+    """Execute the notebooks into ``output_dir``, ``jobs`` at a time, started in chapter order.
+    ``done(source, seconds)`` is called as each one finishes. The first failure stops the
+    others and is raised (papermill's error names the notebook's failing cell).
+    ``progress``: a bar per cell (one notebook at a time) or per notebook."""
+    if jobs <= 1:
+        for source in sources:
+            print(f"executing {source.name} with {parameters}", flush=True)
+            start = time.perf_counter()
+            execute_notebook(source, output_dir / f"{source.stem}.ipynb", parameters, progress=progress)
+            if done:
+                done(source, time.perf_counter() - start)
+        return
+    print(f"executing {len(sources)} notebooks, {jobs} at a time, with {parameters}", flush=True)
+    bar = tqdm(total=len(sources), desc="notebooks", disable=not progress)
+    # new interpreters, not forks: the kernels' managers run threads and event loops of their own
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        running = {pool.submit(_timed_execution, s, output_dir / f"{s.stem}.ipynb", parameters): s for s in sources}
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                source = running.pop(future)
+                if future.exception() is not None:
+                    pool.shutdown(cancel_futures=True)
+                    raise RuntimeError(f"{source.name} failed (the notebooks running beside it finish first)") \
+                        from future.exception()
+                bar.update()
+                if progress:
+                    bar.write(f"{source.name}: {future.result():.1f} s")
+                if done:
+                    done(source, future.result())
+    bar.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: execute the notebooks (all, or those named) into ``book/notebooks``."""
     parser = argparse.ArgumentParser(prog="python -m topicutils.execute", description=__doc__.split("\n")[0])
@@ -121,12 +170,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-jobs", type=int, default=None, help="N_JOBS passed to every notebook")
     parser.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                         help="another parameter for every notebook, e.g. -p N_SEEDS 2 (a Python literal or a string)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="notebooks executed at once, each in its own kernel (default 1)")
     parser.add_argument("--output-dir", type=Path, default=EXECUTED_DIR)
     args = parser.parse_args(argv)
     sources = [s for s in notebook_sources() if not args.names or s.stem in args.names]
     if not sources:
         print(f"error: no notebook matches {args.names} in {NOTEBOOK_DIR}", file=sys.stderr)
         return 1
+    if args.jobs < 1:
+        print(f"error: --jobs must be at least 1, not {args.jobs}", file=sys.stderr)
+        return 2
     parameters: dict[str, Any] = {"QUICK": args.quick}
     if args.n_jobs is not None:
         parameters["N_JOBS"] = args.n_jobs
@@ -142,9 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     record = args.output_dir / RUN_RECORD
     record.unlink(missing_ok=True)  # a run that stops half-way leaves no record
-    for source in sources:
-        print(f"executing {source.name} with {parameters}", flush=True)
-        execute_notebook(source, args.output_dir / f"{source.stem}.ipynb", parameters, progress=True)
+    execute_notebooks(sources, args.output_dir, parameters, jobs=args.jobs)
     record.write_text(json.dumps(dict(parameters=parameters, fingerprint=source_fingerprint(), results=str(results_dir()),
                                       notebooks=[s.stem for s in sources]), indent=2))
     return 0

@@ -41,7 +41,7 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from tqdm.auto import tqdm
 
 from topicutils.backends import client_from_env, map_batches
-from topicutils.cache import atomic_json, atomic_write, code_fingerprint
+from topicutils.cache import atomic_json, atomic_write, code_fingerprint, computing
 from topicutils.dataset import PAPER_VARIANT, load_utterances
 from topicutils.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
 from topicutils.models import CLASSIC_MODELS, MODELS, SEQUENCE_MODELS, STRONGER_MODELS, ModelSpec, model  # noqa: F401
@@ -269,13 +269,29 @@ class ExperimentRunner:
         return cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
 
     def _cached(self, kind: str, key: dict, compute):
+        """The cached value of ``kind`` and ``key``, computed once: a process that needs it
+        while another computes it waits for it (:func:`topicutils.cache.computing`). Locks
+        nest in one order only, stacked cells, a cell, its predictions, a fitted model, a
+        selection, so no two processes wait on each other."""
         path = self._cache_path(kind, key)
-        if self.use_cache and path.is_file():
+        if not self.use_cache:
+            return compute()
+        if path.is_file():  # written whole or not at all (atomic_json): no lock needed to read it
             return json.loads(path.read_text())
-        value = compute()
-        if self.use_cache:
+        with computing(path):
+            if path.is_file():
+                return json.loads(path.read_text())
+            value = compute()
             atomic_json(path, value)
         return value
+
+    def _computing(self, cells: list[Cell]) -> ExitStack:
+        """The locks of several cells, taken in one order (see :meth:`_cached`)."""
+        stack = ExitStack()
+        if self.use_cache:
+            for path in sorted(self._cache_path("cell", asdict(c)) for c in cells):
+                stack.enter_context(computing(path))
+        return stack
 
     def selection_table(self, group: str, split: int, task_name: str, features: str = "all",
                         n: int | None = None) -> pd.DataFrame:
@@ -289,6 +305,16 @@ class ExperimentRunner:
         if stored is None:
             stored = json.loads(path.read_text()) if self.use_cache and path.is_file() else {"complete": False, "steps": []}
         if len(stored["steps"]) < n and not stored["complete"]:
+            with computing(path) if self.use_cache else ExitStack():  # another process may be running it
+                stored = self._extend_selection(path, group, split, task_name, features, n)
+        self._selections[path] = stored  # memoised here too, also without the disk cache
+        return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
+
+    def _extend_selection(self, path: Path, group: str, split: int, task_name: str, features: str, n: int) -> dict:
+        """The stored selection at ``path`` (or a new one), run on to ``n`` steps."""
+        stored = json.loads(path.read_text()) if self.use_cache and path.is_file() else \
+            self._selections.get(path, {"complete": False, "steps": []})
+        if len(stored["steps"]) < n and not stored["complete"]:
             columns = self.columns(features)
             view, X, y = self.task_data(group, split, task_name, columns)
             prepared = make_preprocessor(columns, **self.scaling(group, split, task_name, X)).fit_transform(X.iloc[view.train])
@@ -300,8 +326,7 @@ class ExperimentRunner:
             stored = {"complete": len(steps) < n, "steps": steps.to_dict("records")}
             if self.use_cache:
                 atomic_json(path, stored)
-        self._selections[path] = stored  # memoised here too, also without the disk cache
-        return pd.DataFrame(stored["steps"][:n], columns=SELECTION_COLUMNS)
+        return stored
 
     def rankings(self, groups, task_name: str = "three_class", progress: bool = True) -> pd.DataFrame:
         """The first ``n_select`` features of the selection on every split of each group:
@@ -392,12 +417,13 @@ class ExperimentRunner:
         key = (replace(cell, tasks=(task_name,)), task_name)
         if key not in self._fitted:
             path = self._cache_path("fitted", asdict(key[0]) | {"task": task_name}).with_suffix(".joblib")
-            if self.use_cache and path.is_file():
-                self._fitted[key] = Fitted(*joblib.load(path))  # written by this code, in this cache only
-            else:
-                self._fitted[key] = self._fit(model(cell.model), cell, task_name)
-                if self.use_cache:
-                    atomic_write(path, lambda partial: joblib.dump(tuple(self._fitted[key]), partial))
+            with computing(path) if self.use_cache else ExitStack():
+                if self.use_cache and path.is_file():
+                    self._fitted[key] = Fitted(*joblib.load(path))  # written by this code, in this cache only
+                else:
+                    self._fitted[key] = self._fit(model(cell.model), cell, task_name)
+                    if self.use_cache:
+                        atomic_write(path, lambda partial: joblib.dump(tuple(self._fitted[key]), partial))
         return self._fitted[key]
 
     def _fit(self, spec: ModelSpec, cell: Cell, task_name: str) -> Fitted:
@@ -560,8 +586,11 @@ class ExperimentRunner:
         shipped = self
         if self.client is None:
             for batch in tqdm(list(stacked.values()), desc="stacked networks", disable=not progress or not stacked):
-                self.search_stacked(batch, progress=False)
-                finished.update({c: self.run_cell(c, "both") for c in batch})  # cached at once: a stopped run keeps it
+                with self._computing(batch):  # cells another process computed meanwhile are read back below
+                    batch = [c for c in batch if not self._done(c)]
+                    if batch:
+                        self.search_stacked(batch, progress=False)
+                    finished.update({c: self.run_cell(c, "both") for c in batch})  # cached at once: a stopped run keeps it
             remote, shipped = classic, self.worker()
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
@@ -615,9 +644,13 @@ def _chain(step1: dict, step2: dict) -> dict:
 def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame]:
     """Compute a batch of cells in a worker copy of the runner; return their tables."""
     worker = runner.worker()
-    if model(cells[0].model).stacked:
-        worker.search_stacked(cells, progress=False)
-    return [worker.run_cell(c, "both") for c in cells]
+    if not model(cells[0].model).stacked:
+        return [worker.run_cell(c, "both") for c in cells]
+    with worker._computing(cells):
+        todo = [c for c in cells if not worker._done(c)]
+        if todo:
+            worker.search_stacked(todo, progress=False)
+        return [worker.run_cell(c, "both") for c in cells]
 
 
 def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> list[Cell]:
