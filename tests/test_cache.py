@@ -52,3 +52,51 @@ def test_a_compiled_source_is_part_of_its_module_s_fingerprint():
     for name, compiled in cache.COMPILED_SOURCES.items():
         assert name in cache.COMPUTING_MODULES
         assert (Path(cache.__file__).parent / compiled).read_text() in cache._module_code(name)
+
+
+def _compute_once(runner, key, log, start):
+    """Wait for ``start``, then ask the runner for a cached value that takes a while to compute."""
+    import time
+
+    start.wait()
+
+    def compute():
+        with open(log, "a") as out:
+            out.write("computed\n")
+        time.sleep(0.5)  # long enough for the other process to ask meanwhile
+        return {"f1": 0.5}
+    assert runner._cached("cell", key, compute) == {"f1": 0.5}
+
+
+def test_two_processes_that_need_one_cached_value_compute_it_once(tmp_path):
+    import multiprocessing
+
+    from conftest import synthetic_utterances
+    from topicutils.experiments import ExperimentRunner
+    from topicutils.splits import PaperSplit
+
+    runner = ExperimentRunner(synthetic_utterances(), PaperSplit(n_repeats=1, min_holdout_per_class=3))
+    log, context = tmp_path / "log", multiprocessing.get_context("fork")  # the runner as it is, no re-import
+    start = context.Event()
+    workers = [context.Process(target=_compute_once, args=(runner, {"cell": "one"}, log, start)) for _ in range(2)]
+    for worker in workers:
+        worker.start()
+    start.set()
+    for worker in workers:
+        worker.join(30)
+    assert [w.exitcode for w in workers] == [0, 0]
+    assert log.read_text() == "computed\n"  # the second waited for the first, then read its value
+
+
+def _nested(path):
+    with cache.computing(path), cache.computing(path):
+        pass
+
+
+def test_a_process_may_take_a_lock_it_holds(tmp_path):
+    import multiprocessing
+
+    worker = multiprocessing.get_context("fork").Process(target=_nested, args=(tmp_path / "cell.json",))
+    worker.start()
+    worker.join(10)  # a lock that waited for itself would never end
+    assert worker.exitcode == 0

@@ -4,7 +4,7 @@
 into place, so an interrupted run or a concurrent reader never sees a partial file; the
 runner's cells, the notebooks' records and the parsed sequences are all written through
 it. :func:`computing` lets processes that need one cached value wait for the one that
-computes it, instead of computing it again (two notebooks run at once share cells).
+computes it, instead of computing it again (two builds, or a cluster's workers, on one cache).
 :func:`code_fingerprint` hashes the code of the modules that compute results
 (comments and docstrings aside), so that a cached result never outlives the code that
 computed it.

@@ -6,10 +6,10 @@ Every run is a fresh one: nothing is reused from an earlier execution, so a chan
 ``topicutils`` always shows in the book. A run of every notebook leaves a record
 (``book/notebooks/run.json``: parameters, a fingerprint of the sources, where the results
 went), with which the notebook tests check that run instead of executing the notebooks
-again (:func:`recorded_run`). ``--jobs 2`` executes two notebooks at a time, each in its
-own kernel: one chapter's serial stretches (its imports, plots, a single fit) leave a core
-idle that the other uses. The chapters share the experiment cache, and a cell that two of
-them need is computed by one while the other waits for it (:func:`topicutils.cache.computing`).
+again (:func:`recorded_run`). ``--jobs 2`` executes the paper's chapters in order beside
+the others, each notebook in its own kernel: one chapter's serial stretches (its imports,
+plots, a single fit) leave a core idle that the other uses, and the numbers are those of a
+run one notebook at a time (:func:`lanes`).
 """
 
 from __future__ import annotations
@@ -127,13 +127,35 @@ def _timed_execution(source: Path, output: Path, parameters: dict[str, Any]) -> 
     return time.perf_counter() - start
 
 
+#: The chapters that compute the paper's experiments, from one cache (the rest compute
+#: their own: session-wise runs, moderators, extraction).
+PAPER_CHAPTERS = ("01_data", "02_features", "03_models", "04_baselines", "05_two_step", "06_sequential",
+                  "07_feature_sets", "08_feature_importance")
+
+
+def lanes(sources: list[Path], jobs: int) -> list[list[Path]]:
+    """The notebooks in lanes, each run in chapter order, the lanes ``jobs`` at a time: the
+    paper's chapters (:data:`PAPER_CHAPTERS`) in one lane, the others in a second.
+
+    The paper's chapters share cached cells, and a stacked network's numbers depend, in
+    their rounding, on which fits share its stack (a padded width sums in another order),
+    so on which chapter computed a cell first. In one lane that is the order of a run one
+    notebook at a time, so both runs give the same numbers."""
+    paper = [s for s in sources if s.stem in PAPER_CHAPTERS]
+    others = [s for s in sources if s.stem not in PAPER_CHAPTERS]
+    if jobs <= 1 or not paper or not others:
+        return [sources]
+    return [paper, others]
+
+
 def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[str, Any], jobs: int = 1,
                       done=None, progress: bool = True) -> None:
-    """Execute the notebooks into ``output_dir``, ``jobs`` at a time, started in chapter order.
-    ``done(source, seconds)`` is called as each one finishes. The first failure stops the
-    others and is raised (papermill's error names the notebook's failing cell).
+    """Execute the notebooks into ``output_dir``: their :func:`lanes` side by side, each
+    in chapter order. ``done(source, seconds)`` is called as each one finishes. The first
+    failure stops the lanes and is raised (papermill's error names the failing cell).
     ``progress``: a bar per cell (one notebook at a time) or per notebook."""
-    if jobs <= 1:
+    queues = lanes(sources, jobs)
+    if len(queues) == 1:
         for source in sources:
             print(f"executing {source.name} with {parameters}", flush=True)
             start = time.perf_counter()
@@ -141,24 +163,33 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
             if done:
                 done(source, time.perf_counter() - start)
         return
-    print(f"executing {len(sources)} notebooks, {jobs} at a time, with {parameters}", flush=True)
+    print(f"executing {len(sources)} notebooks in {len(queues)} lanes at once, with {parameters}", flush=True)
     bar = tqdm(total=len(sources), desc="notebooks", disable=not progress)
     # new interpreters, not forks: the kernels' managers run threads and event loops of their own
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        running = {pool.submit(_timed_execution, s, output_dir / f"{s.stem}.ipynb", parameters): s for s in sources}
+    with ProcessPoolExecutor(len(queues), mp_context=multiprocessing.get_context("spawn")) as pool:
+        def submit(queue):
+            source = queue.pop(0)
+            running[pool.submit(_timed_execution, source, output_dir / f"{source.stem}.ipynb", parameters)] = \
+                (source, queue)
+
+        running = {}
+        for queue in queues:
+            submit(queue)
         while running:
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
-                source = running.pop(future)
+                source, queue = running.pop(future)
                 if future.exception() is not None:
                     pool.shutdown(cancel_futures=True)
-                    raise RuntimeError(f"{source.name} failed (the notebooks running beside it finish first)") \
+                    raise RuntimeError(f"{source.name} failed (the notebook running beside it finishes first)") \
                         from future.exception()
                 bar.update()
                 if progress:
                     bar.write(f"{source.name}: {future.result():.1f} s")
                 if done:
                     done(source, future.result())
+                if queue:
+                    submit(queue)
     bar.close()
 
 
@@ -171,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                         help="another parameter for every notebook, e.g. -p N_SEEDS 2 (a Python literal or a string)")
     parser.add_argument("--jobs", type=int, default=1,
-                        help="notebooks executed at once, each in its own kernel (default 1)")
+                        help="2: the paper's chapters beside the others, each in its own kernel (default 1)")
     parser.add_argument("--output-dir", type=Path, default=EXECUTED_DIR)
     args = parser.parse_args(argv)
     sources = [s for s in notebook_sources() if not args.names or s.stem in args.names]

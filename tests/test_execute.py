@@ -1,0 +1,56 @@
+"""Notebooks executed in lanes: the paper's chapters in order beside the others, each in
+its own kernel, truly at once, and a failure named."""
+
+from __future__ import annotations
+
+import pytest
+
+from topicutils.execute import PAPER_CHAPTERS, execute_notebooks, lanes, notebook_sources
+
+# Each of the two notebooks leaves a mark, then waits for the other's: they end only if
+# both kernels run at the same time.
+WAITS_FOR = '''# %% tags=["parameters"]
+FOLDER: str = ""
+
+# %%
+import pathlib, time
+folder = pathlib.Path(FOLDER)
+(folder / "{mine}").touch()
+deadline = time.monotonic() + 60
+while not (folder / "{other}").exists():
+    assert time.monotonic() < deadline, "the other notebook never ran beside this one"
+    time.sleep(0.05)
+'''
+
+
+def _notebook(folder, name, source):
+    path = folder / f"{name}.py"
+    path.write_text(source)
+    return path
+
+
+def test_the_papers_chapters_keep_their_order_in_a_lane_of_their_own():
+    sources = notebook_sources()
+    assert lanes(sources, 1) == [sources]
+    paper, others = lanes(sources, 2)
+    assert [s.stem for s in paper] == list(PAPER_CHAPTERS)  # in chapter order, as one at a time
+    assert [s.stem for s in others] == ["00_reproduction", "09_generalization", "10_moderator", "11_extraction"]
+    assert lanes(paper[:3], 2) == [paper[:3]]  # nothing to run beside them
+
+
+def test_two_lanes_run_at_once_and_each_notebook_is_reported(tmp_path):
+    sources = [_notebook(tmp_path, "01_data", WAITS_FOR.format(mine="a", other="b")),
+               _notebook(tmp_path, "09_other", WAITS_FOR.format(mine="b", other="a"))]
+    finished = []
+    execute_notebooks(sources, tmp_path / "out", {"FOLDER": str(tmp_path)}, jobs=2, progress=False,
+                      done=lambda source, seconds: finished.append(source.stem))
+    assert sorted(finished) == ["01_data", "09_other"]
+    assert {p.name for p in (tmp_path / "out").iterdir()} == {"01_data.ipynb", "09_other.ipynb"}
+
+
+def test_a_failing_notebook_is_named_and_stops_the_run(tmp_path):
+    sources = [_notebook(tmp_path, "01_data", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\nX + 1\n'),
+               _notebook(tmp_path, "09_broken", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\n1 / X\n')]
+    with pytest.raises(RuntimeError, match="09_broken.py failed") as error:
+        execute_notebooks(sources, tmp_path / "out", {}, jobs=2, progress=False)
+    assert "ZeroDivisionError" in str(error.value.__cause__)
