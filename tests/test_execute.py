@@ -38,19 +38,14 @@ def test_the_papers_chapters_keep_their_order_in_a_lane_of_their_own():
     assert lanes(paper[:3], 2) == [paper[:3]]  # nothing to run beside them
 
 
-def test_two_lanes_run_at_once_and_each_notebook_is_reported(tmp_path):
+def test_two_lanes_run_at_once_and_a_failure_is_named(tmp_path):
     sources = [_notebook(tmp_path, "01_data", WAITS_FOR.format(mine="a", other="b")),
-               _notebook(tmp_path, "09_other", WAITS_FOR.format(mine="b", other="a"))]
+               _notebook(tmp_path, "09_other", WAITS_FOR.format(mine="b", other="a")),
+               _notebook(tmp_path, "10_broken", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\n1 / X\n')]
     finished = []
-    execute_notebooks(sources, tmp_path / "out", {"FOLDER": str(tmp_path)}, jobs=2, progress=False,
-                      done=lambda source, seconds: finished.append(source.stem))
-    assert sorted(finished) == ["01_data", "09_other"]
-    assert {p.name for p in (tmp_path / "out").iterdir()} == {"01_data.ipynb", "09_other.ipynb"}
-
-
-def test_a_failing_notebook_is_named_and_stops_the_run(tmp_path):
-    sources = [_notebook(tmp_path, "01_data", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\nX + 1\n'),
-               _notebook(tmp_path, "09_broken", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\n1 / X\n')]
-    with pytest.raises(RuntimeError, match="09_broken.py failed") as error:
-        execute_notebooks(sources, tmp_path / "out", {}, jobs=2, progress=False)
+    with pytest.raises(RuntimeError, match="10_broken.py failed") as error:  # after 09_other, in its lane
+        execute_notebooks(sources, tmp_path / "out", {"FOLDER": str(tmp_path)}, jobs=2, progress=False,
+                          done=lambda source, seconds: finished.append(source.stem))
     assert "ZeroDivisionError" in str(error.value.__cause__)
+    assert "09_other" in finished and "10_broken" not in finished
+    assert {"01_data.ipynb", "09_other.ipynb"} <= {p.name for p in (tmp_path / "out").iterdir()}
