@@ -2,7 +2,7 @@
 #   make book   set up, fetch the data, execute every notebook, build the HTML book
 #   make test   set up, fetch the data, run the tests
 # Options: QUICK=1 (the quick variant of every notebook), N_JOBS=2 (processes of a notebook's
-#          experiments), NOTEBOOK_JOBS=2 (the paper's chapters beside the others; 1: one after the other),
+#          experiments), NOTEBOOK_JOBS=2 (the chapters of stacked networks beside the others; 1: one after the other),
 #          FRESH=1 (forget cached experiment results first; they are keyed by data,
 #          settings and code anyway), TOPICUTILS_DATA=/path/to/dataset (use a local copy),
 #          PARAMS="-p N_SEEDS 2" (more parameters for every notebook),

@@ -5,7 +5,7 @@ work per kind (grid searches per model, selections, SHAP, …), with the git com
     python benchmarks/book.py                  # the full protocol (5 seeds, full grids)
     python benchmarks/book.py --only 01_data 02_features --name try
     python benchmarks/book.py --only 09_generalization --cache ~/cache09   # reuse a kept cache
-    python benchmarks/book.py --quick --jobs 2  # two notebooks at a time, as CI builds it
+    python benchmarks/book.py --quick --jobs 2  # in two lanes, as make book and CI build it
 
 Each notebook is executed with papermill as ``make book`` does, into ``book/notebooks/``,
 with an empty experiment cache shared by the chapters (as in a fresh build) and
@@ -17,9 +17,9 @@ per seed), with the commit and the fingerprint of the computing modules. ``--cac
 runs on a cache that is kept (and may hold cells of an earlier run at the same code
 fingerprint, which are read back, not recomputed): the record is then as honest, the
 timings are not those of a cold build, and the report says which cache it used.
-``--jobs N`` executes N notebooks at a time (``python -m topicutils.execute --jobs``); each
-chapter's seconds are then its own wall time, beside others, and ``total_seconds`` is the
-wall time of them all.
+``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.execute.lanes`);
+each chapter's seconds are then its own wall time, beside the other lane's, and
+``total_seconds`` is the wall time of them all.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     after every chapter (``"complete": false`` until every computing chapter has run), so a
     stopped profile keeps what it measured. The front page, which reads a run's record,
     runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
-    ``jobs``: notebooks executed at a time."""
+    ``jobs``: 2 runs the lanes of :func:`topicutils.execute.lanes` side by side."""
     from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
@@ -105,7 +105,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the quick variant (QUICK=True)")
     parser.add_argument("--n-jobs", type=int, default=2)
-    parser.add_argument("--jobs", type=int, default=1, help="notebooks executed at a time (default 1)")
+    parser.add_argument("--jobs", type=int, default=1, help="2: the paper's chapters beside the others (default 1)")
     parser.add_argument("--only", nargs="*", help="notebook stems to run (default: all)")
     parser.add_argument("--render", action="store_true", help="also time the HTML build")
     parser.add_argument("--param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),

@@ -1,11 +1,14 @@
-"""Notebooks executed in lanes: the paper's chapters in order beside the others, each in
-its own kernel, truly at once, and a failure named."""
+"""Notebooks executed in lanes: the chapters of stacked networks in order beside the
+others, each in its own kernel, truly at once, and a failure named."""
 
 from __future__ import annotations
 
 import pytest
 
-from topicutils.execute import PAPER_CHAPTERS, execute_notebooks, lanes, notebook_sources
+import re
+
+from topicutils.execute import STACKED_CHAPTERS, execute_notebooks, lanes, notebook_sources
+from topicutils.models import MODELS
 
 # Each of the two notebooks leaves a mark, then waits for the other's: they end only if
 # both kernels run at the same time.
@@ -29,17 +32,27 @@ def _notebook(folder, name, source):
     return path
 
 
-def test_the_papers_chapters_keep_their_order_in_a_lane_of_their_own():
+def test_the_chapters_of_stacked_networks_keep_their_order_in_a_lane_of_their_own():
     sources = notebook_sources()
     assert lanes(sources, 1) == [sources]
-    paper, others = lanes(sources, 2)
-    assert [s.stem for s in paper] == list(PAPER_CHAPTERS)  # in chapter order, as one at a time
-    assert [s.stem for s in others] == ["00_reproduction", "09_generalization", "10_moderator", "11_extraction"]
-    assert lanes(paper[:3], 2) == [paper[:3]]  # nothing to run beside them
+    ordered, others = lanes(sources, 2)
+    assert [s.stem for s in ordered] == list(STACKED_CHAPTERS)  # in chapter order, as one at a time
+    assert [s.stem for s in others] == ["00_reproduction", "01_data", "02_features", "04_baselines",
+                                        "09_generalization", "10_moderator", "11_extraction"]
+    assert lanes(ordered[:3], 2) == [ordered[:3]]  # nothing to run beside them
+
+
+def test_no_other_chapter_trains_the_papers_stacked_networks():
+    stacked = [name for name, spec in MODELS.items() if spec.stacked]
+    names = re.compile(r"CLASSIC_MODELS|SEQUENCE_MODELS|" + "|".join(f'"{m}"' for m in stacked))
+    for source in notebook_sources():
+        text = source.read_text()
+        if source.stem not in STACKED_CHAPTERS and "paper_runner" in text:  # the paper's cache
+            assert not names.search(text), f"{source.name} trains stacked networks: add it to STACKED_CHAPTERS"
 
 
 def test_two_lanes_run_at_once_and_a_failure_is_named(tmp_path):
-    sources = [_notebook(tmp_path, "01_data", WAITS_FOR.format(mine="a", other="b")),
+    sources = [_notebook(tmp_path, "03_models", WAITS_FOR.format(mine="a", other="b")),
                _notebook(tmp_path, "09_other", WAITS_FOR.format(mine="b", other="a")),
                _notebook(tmp_path, "10_broken", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\n1 / X\n')]
     finished = []
@@ -48,4 +61,4 @@ def test_two_lanes_run_at_once_and_a_failure_is_named(tmp_path):
                           done=lambda source, seconds: finished.append(source.stem))
     assert "ZeroDivisionError" in str(error.value.__cause__)
     assert "09_other" in finished and "10_broken" not in finished
-    assert {"01_data.ipynb", "09_other.ipynb"} <= {p.name for p in (tmp_path / "out").iterdir()}
+    assert {"03_models.ipynb", "09_other.ipynb"} <= {p.name for p in (tmp_path / "out").iterdir()}

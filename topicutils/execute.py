@@ -6,10 +6,10 @@ Every run is a fresh one: nothing is reused from an earlier execution, so a chan
 ``topicutils`` always shows in the book. A run of every notebook leaves a record
 (``book/notebooks/run.json``: parameters, a fingerprint of the sources, where the results
 went), with which the notebook tests check that run instead of executing the notebooks
-again (:func:`recorded_run`). ``--jobs 2`` executes the paper's chapters in order beside
-the others, each notebook in its own kernel: one chapter's serial stretches (its imports,
-plots, a single fit) leave a core idle that the other uses, and the numbers are those of a
-run one notebook at a time (:func:`lanes`).
+again (:func:`recorded_run`). ``--jobs 2`` executes the chapters that train the paper's
+stacked networks in order beside the others, each notebook in its own kernel: one
+chapter's serial stretches (its imports, plots, a single fit) leave a core idle that the
+other uses, and the numbers are those of a run one notebook at a time (:func:`lanes`).
 """
 
 from __future__ import annotations
@@ -127,25 +127,27 @@ def _timed_execution(source: Path, output: Path, parameters: dict[str, Any]) -> 
     return time.perf_counter() - start
 
 
-#: The chapters that compute the paper's experiments, from one cache (the rest compute
-#: their own: session-wise runs, moderators, extraction).
-PAPER_CHAPTERS = ("01_data", "02_features", "03_models", "04_baselines", "05_two_step", "06_sequential",
-                  "07_feature_sets", "08_feature_importance")
+#: The chapters that train stacked networks (MLP, LSTM, GRU) in the paper's experiments,
+#: which share one cache. ``tests/test_execute.py`` checks that no other chapter does.
+STACKED_CHAPTERS = ("03_models", "05_two_step", "06_sequential", "07_feature_sets", "08_feature_importance")
 
 
 def lanes(sources: list[Path], jobs: int) -> list[list[Path]]:
-    """The notebooks in lanes, each run in chapter order, the lanes ``jobs`` at a time: the
-    paper's chapters (:data:`PAPER_CHAPTERS`) in one lane, the others in a second.
+    """The notebooks in lanes, each run in chapter order, the lanes side by side: the
+    chapters of :data:`STACKED_CHAPTERS` in one lane, the others in a second (``jobs`` 1:
+    all in one).
 
-    The paper's chapters share cached cells, and a stacked network's numbers depend, in
-    their rounding, on which fits share its stack (a padded width sums in another order),
-    so on which chapter computed a cell first. In one lane that is the order of a run one
-    notebook at a time, so both runs give the same numbers."""
-    paper = [s for s in sources if s.stem in PAPER_CHAPTERS]
-    others = [s for s in sources if s.stem not in PAPER_CHAPTERS]
-    if jobs <= 1 or not paper or not others:
+    Those chapters share cached cells of stacked networks, whose numbers depend, in their
+    last bits, on which fits share a stack (a padded width sums in another order), and so
+    on which chapter computed a cell first. In one lane that is the order of a run one
+    notebook at a time, so both runs give the same numbers. Any other cell (a forest, a
+    selection) is the same whoever computes it; a chapter that needs one while the other
+    lane computes it waits for it (:func:`topicutils.cache.computing`)."""
+    ordered = [s for s in sources if s.stem in STACKED_CHAPTERS]
+    others = [s for s in sources if s.stem not in STACKED_CHAPTERS]
+    if jobs <= 1 or not ordered or not others:
         return [sources]
-    return [paper, others]
+    return [ordered, others]
 
 
 def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[str, Any], jobs: int = 1,
@@ -202,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                         help="another parameter for every notebook, e.g. -p N_SEEDS 2 (a Python literal or a string)")
     parser.add_argument("--jobs", type=int, default=1,
-                        help="2: the paper's chapters beside the others, each in its own kernel (default 1)")
+                        help="2: the chapters of stacked networks beside the others, each in its own kernel (default 1)")
     parser.add_argument("--output-dir", type=Path, default=EXECUTED_DIR)
     args = parser.parse_args(argv)
     sources = [s for s in notebook_sources() if not args.names or s.stem in args.names]
