@@ -3,9 +3,9 @@ others, each in its own kernel, truly at once, and a failure named."""
 
 from __future__ import annotations
 
-import pytest
-
 import re
+
+import pytest
 
 from topicutils.execute import STACKED_CHAPTERS, execute_notebooks, lanes, notebook_sources
 from topicutils.models import MODELS
