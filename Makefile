@@ -38,7 +38,11 @@ $(STAMP): requirements.txt pyproject.toml
 	# torch first, pinned, on its own and by pip, which takes the CPU build where one lies on
 	# disk: an open range would pull a multi-GB CUDA build (uv then finds the pin met)
 	$(BIN)/python -m pip install --quiet "$$(grep -E '^torch==' requirements.txt)"
-	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	# --compile-bytecode: uv writes no .pyc by default, and where PYTHONDONTWRITEBYTECODE is set
+	# (as on this project's machines) no import writes one either, so every kernel, worker and test
+	# process would compile scikit-learn, SciPy and pandas from source again, seconds each
+	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python \
+	    -r requirements.txt
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .
 	# the compiled LSTM/GRU recurrence, built once here rather than by racing workers
 	$(BIN)/python -m topicutils.fused_recurrent
