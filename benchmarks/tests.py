@@ -4,7 +4,8 @@ tests spread one by one but for those sharing a module fixture), and their slowe
     python benchmarks/tests.py         # writes benchmarks/results/tests.json
 
 The speed issue's target for these is two minutes on 2 cores. The file names the commit,
-the wall time, pytest's summary line and the twenty slowest test phases.
+the wall time, pytest's summary line, the twenty slowest test phases and the seconds of
+each test file (every phase of its tests, summed: what the two workers share out).
 """
 
 from __future__ import annotations
@@ -27,16 +28,22 @@ def main() -> int:
     from topicutils.profiling import git_commit
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
-               "-p", "no:cacheprovider", "--durations=20"]
+               "-p", "no:cacheprovider", "--durations=0"]
     start = time.perf_counter()
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     seconds = time.perf_counter() - start
-    slowest = [dict(seconds=float(m.group(1)), phase=m.group(2), test=m.group(3))
-               for m in re.finditer(r"^([\d.]+)s (call|setup|teardown)\s+(\S+)$", run.stdout, re.MULTILINE)]
+    phases = [dict(seconds=float(m.group(1)), phase=m.group(2), test=m.group(3))
+              for m in re.finditer(r"^([\d.]+)s (call|setup|teardown)\s+(\S+)$", run.stdout, re.MULTILINE)]
+    by_file: dict[str, float] = {}
+    for phase in phases:
+        name = phase["test"].split("::")[0]
+        by_file[name] = by_file.get(name, 0.0) + phase["seconds"]
+    by_file = {name: round(seconds, 1) for name, seconds in sorted(by_file.items(), key=lambda item: -item[1])}
     summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
     report = dict(commit=git_commit(ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
                   cores=os.cpu_count(), command=" ".join(command[1:]), exit_code=run.returncode,
-                  seconds=round(seconds, 1), summary=summary, slowest=slowest)
+                  seconds=round(seconds, 1), summary=summary, phase_seconds=round(sum(by_file.values()), 1),
+                  slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "tests.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"{summary}; {seconds:.0f} s; written {RESULTS / 'tests.json'}")

@@ -12,7 +12,7 @@ import pytest
 import soundfile
 
 from topicutils import acoustics, body, extract, synthetic, voice
-from topicutils.dataset import load_utterances
+from topicutils.dataset import AGGREGATED_DIR, AGGREGATED_SUFFIX, load_utterances
 from topicutils.features import FEATURE_COLUMNS
 from topicutils.sequences import load_sequences
 from topicutils.voice import RecordingError
@@ -121,9 +121,20 @@ def test_an_extracted_folder_reads_back_as_the_dataset_does(recording, tmp_path)
     assert utterances["amount_speech"].iloc[2] == pytest.approx(len(plan[2][2]) / RATE, abs=0.05)  # a new topic
     sequences = load_sequences(utterances, tmp_path)
     assert sequences.values.shape == (len(plan), 17, 47) and sequences.complete.all()
-    again = subprocess.run([sys.executable, "-m", "topicutils", "extract", str(folder), "--out", str(tmp_path)],
-                           capture_output=True, text=True)
-    assert again.returncode == 2 and "exists" in again.stderr  # never overwritten
+    # never overwritten; and the command loaded neither scikit-learn nor torch to say so
+    again = subprocess.run([sys.executable, "-c", "import sys; from topicutils.cli import main; code = main(sys.argv[1:]); "
+                            "print(sorted({'sklearn', 'torch'} & set(sys.modules))); sys.exit(code)",
+                            "extract", str(folder), "--out", str(tmp_path)], capture_output=True, text=True)
+    assert again.returncode == 2 and "exists" in again.stderr and again.stdout.strip() == "[]", again
+
+
+def test_an_existing_session_is_refused_before_the_recordings_are_read(recording, tmp_path, monkeypatch):
+    folder, _, _ = recording
+    (tmp_path / AGGREGATED_DIR).mkdir()
+    (tmp_path / AGGREGATED_DIR / f"lab-01{AGGREGATED_SUFFIX}").write_text("")
+    monkeypatch.setattr(extract, "read_channels", lambda waves: pytest.fail("read the recordings"))
+    with pytest.raises(RecordingError, match=f"lab-01{AGGREGATED_SUFFIX} exists"):
+        extract.extract_folder(folder, tmp_path)
 
 
 def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data, tmp_path, capsys):

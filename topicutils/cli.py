@@ -23,19 +23,23 @@ import json
 import math
 import sys
 
-from topicutils.dataset import DatasetError
-from topicutils.moderator import DEFAULT_MODEL, Moderator, ModeratorError
-from topicutils.voice import RecordingError
+#: The errors whose message is for the person at the command line (printed, no
+#: traceback), by module. Each command imports what it needs only: ``extract`` starts
+#: without scikit-learn and torch.
+USER_ERRORS = {"topicutils.dataset": "DatasetError", "topicutils.moderator": "ModeratorError",
+               "topicutils.voice": "RecordingError"}
 
 
 def _train(args) -> int:
     from topicutils.dataset import PAPER_VARIANT, load_utterances
     from topicutils.models import model
-    from topicutils.moderator import train_moderator
+    from topicutils.moderator import DEFAULT_MODEL, ModeratorError, train_moderator
+
+    name = args.model or DEFAULT_MODEL
 
     utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
     sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
-    if model(args.model).inputs == "sequence":  # the GRU or LSTM, on the 4 Hz sequences
+    if model(name).inputs == "sequence":  # the GRU or LSTM, on the 4 Hz sequences
         from topicutils.sequence_moderator import train_sequence_moderator
 
         if args.cost_untimely is not None:
@@ -44,24 +48,25 @@ def _train(args) -> int:
 
         sequences = load_sequences(utterances)
         wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
-        moderator = train_sequence_moderator(utterances, wide, model=args.model, task=args.task, sessions=sessions,
+        moderator = train_sequence_moderator(utterances, wide, model=name, task=args.task, sessions=sessions,
                                              quick=args.quick, threshold=args.threshold, random_state=args.seed,
                                              n_jobs=args.n_jobs)
     else:
-        moderator = train_moderator(utterances, model=args.model, task=args.task, features=args.features,
+        moderator = train_moderator(utterances, model=name, task=args.task, features=args.features,
                                     sessions=sessions, quick=args.quick, threshold=args.threshold,
                                     cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs)
     moderator.save(args.out)
     if args.onnx:
         moderator.to_onnx(args.onnx)
     meta = moderator.metadata
-    print(f"{args.out}: {args.model} on {args.task}, {len(meta['training_sessions'])} sessions, "
+    print(f"{args.out}: {name} on {args.task}, {len(meta['training_sessions'])} sessions, "
           f"CV macro F1 {meta['cv_macro_f1']:.3f}")
     return 0
 
 
 def _replay(args) -> int:
     from topicutils.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.moderator import Moderator, ModeratorError
     from topicutils.replay import judge, replay
 
     variant = args.variant or ("public" if args.data else "paper")  # the paper's 25 are the public dataset's
@@ -95,6 +100,7 @@ def _clean(value):
 
 
 def _decide(args) -> int:
+    from topicutils.moderator import ModeratorError
     from topicutils.sequence_moderator import load_moderator
 
     moderator = load_moderator(args.model)
@@ -123,8 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     train = commands.add_parser("train", help="train a moderator and write it to a file")
     train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
-    train.add_argument("--model", default=DEFAULT_MODEL,
-                       help=f"DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default {DEFAULT_MODEL}: the best on unseen sessions)")
+    train.add_argument("--model", help="DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default: the best on unseen "
+                                        "sessions, topicutils.moderator.DEFAULT_MODEL)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
     train.add_argument("--features", default="all", help="all, acoustic or kinect")
     which = train.add_mutually_exclusive_group()
@@ -158,6 +164,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"train": _train, "replay": _replay, "decide": _decide, "extract": _extract}[args.command](args)
-    except (ModeratorError, RecordingError, DatasetError) as error:
+    except Exception as error:
+        if not isinstance(error, _user_errors()):
+            raise
         print(f"error: {error}", file=sys.stderr)
         return 2
+
+
+def _user_errors() -> tuple[type, ...]:
+    """The classes of :data:`USER_ERRORS` that the command imported (no other could have
+    been raised)."""
+    return tuple(getattr(sys.modules[name], error) for name, error in USER_ERRORS.items() if name in sys.modules)

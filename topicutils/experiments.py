@@ -269,20 +269,24 @@ class ExperimentRunner:
         return cache_dir() / "experiments" / f"{kind}-{_fingerprint(self._key, key)}.json"
 
     def _cached(self, kind: str, key: dict, compute):
-        """The cached value of ``kind`` and ``key``, computed once: a process that needs it
-        while another computes it waits for it (:func:`topicutils.cache.computing`). Locks
-        nest in one order only, stacked cells, a cell, its predictions, a fitted model, a
-        selection, so no two processes wait on each other."""
-        path = self._cache_path(kind, key)
+        """The cached value of ``kind`` and ``key`` (JSON), computed once (see :meth:`_once`)."""
+        return self._once(self._cache_path(kind, key), lambda path: json.loads(path.read_text()), compute, atomic_json)
+
+    def _once(self, path: Path, read, compute, write):
+        """``read(path)`` if the cache holds ``path``, else ``compute()``, written with
+        ``write(path, value)``. A process that needs it while another computes it waits for
+        it (:func:`topicutils.cache.computing`). Locks nest in one order only, stacked
+        cells, a cell, its predictions, a fitted model, a selection, so no two processes
+        wait on each other."""
         if not self.use_cache:
             return compute()
-        if path.is_file():  # written whole or not at all (atomic_json): no lock needed to read it
-            return json.loads(path.read_text())
+        if path.is_file():  # written whole or not at all (atomic writes): no lock needed to read it
+            return read(path)
         with computing(path):
             if path.is_file():
-                return json.loads(path.read_text())
+                return read(path)
             value = compute()
-            atomic_json(path, value)
+            write(path, value)
         return value
 
     def _computing(self, cells: list[Cell]) -> ExitStack:
@@ -417,13 +421,10 @@ class ExperimentRunner:
         key = (replace(cell, tasks=(task_name,)), task_name)
         if key not in self._fitted:
             path = self._cache_path("fitted", asdict(key[0]) | {"task": task_name}).with_suffix(".joblib")
-            with computing(path) if self.use_cache else ExitStack():
-                if self.use_cache and path.is_file():
-                    self._fitted[key] = Fitted(*joblib.load(path))  # written by this code, in this cache only
-                else:
-                    self._fitted[key] = self._fit(model(cell.model), cell, task_name)
-                    if self.use_cache:
-                        atomic_write(path, lambda partial: joblib.dump(tuple(self._fitted[key]), partial))
+            self._fitted[key] = self._once(
+                path, lambda p: Fitted(*joblib.load(p)),  # written by this code, in this cache only
+                lambda: self._fit(model(cell.model), cell, task_name),
+                lambda p, value: atomic_write(p, lambda partial: joblib.dump(tuple(value), partial)))
         return self._fitted[key]
 
     def _fit(self, spec: ModelSpec, cell: Cell, task_name: str) -> Fitted:

@@ -83,15 +83,22 @@ def extract_session(channels: np.ndarray, rate: int, joints: pd.DataFrame, *, bo
     return pd.DataFrame(rows)[list(AGGREGATED_COLUMNS)], entries
 
 
-def write_session(table: pd.DataFrame, entries: list[dict], out_dir, session: str) -> tuple[Path, Path]:
-    """Write a session's two files into a dataset folder ``out_dir`` (refusing to overwrite
-    an existing session); return their paths."""
+def new_session_files(out_dir, session: str) -> tuple[Path, Path]:
+    """The two files session ``session`` would have in the dataset folder ``out_dir``; an
+    error if either exists (a session is never overwritten)."""
     out_dir = Path(out_dir)
     csv = out_dir / AGGREGATED_DIR / f"{session}{AGGREGATED_SUFFIX}"
     sequences = out_dir / SEQUENTIAL_DIR / f"{session}{SEQUENTIAL_SUFFIX}"
     for path in (csv, sequences):
         if path.exists():
             raise RecordingError(f"{path} exists: choose another session name or output folder")
+    return csv, sequences
+
+
+def write_session(table: pd.DataFrame, entries: list[dict], out_dir, session: str) -> tuple[Path, Path]:
+    """Write a session's two files into a dataset folder ``out_dir`` (refusing to overwrite
+    an existing session); return their paths."""
+    csv, sequences = new_session_files(out_dir, session)
     atomic_write(csv, lambda partial: table.to_csv(partial, index=False))
     atomic_json(sequences, entries)
     return csv, sequences
@@ -112,7 +119,9 @@ def extract_folder(folder, out_dir, session: str | None = None, **options) -> tu
     unknown = set(meta) - {"recording_start", "topic_starts", "body_ids", "robot", "annotations"}
     if unknown:
         raise RecordingError(f"{folder / 'session.json'}: unknown keys {sorted(unknown)}")
+    session = session or folder.name
+    new_session_files(out_dir, session)  # before the work, not after it
     channels, rate = read_channels(waves)
     joints = body.read_body_tracking(folder / "body.json")
     table, entries = extract_session(channels, rate, joints, **meta, **options)
-    return write_session(table, entries, out_dir, session or folder.name)
+    return write_session(table, entries, out_dir, session)
