@@ -109,7 +109,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", help="notebook stems to run (default: all)")
     parser.add_argument("--render", action="store_true", help="also time the HTML build")
     parser.add_argument("--param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
-                        help="a notebook parameter (as JSON if it parses, else a string), recorded in the report")
+                        help="a notebook parameter (a Python literal if it parses, else a string), recorded in the report")
     parser.add_argument("--cache", type=Path, help="a cache folder to keep and reuse (default: an empty one)")
     parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
     args = parser.parse_args()
@@ -117,12 +117,9 @@ def main() -> None:
         parser.error("--render builds the whole book, which needs every chapter executed: drop --only, or --render")
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
-    extra = {}
-    for name, text in args.param:
-        try:
-            extra[name] = json.loads(text)
-        except json.JSONDecodeError:
-            extra[name] = text
+    from topicutils.execute import parameter_value
+
+    extra = {name: parameter_value(text) for name, text in args.param}
     report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,
                           jobs=args.jobs)
     print(f"total {report['total_seconds']} s; written {path}")

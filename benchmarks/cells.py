@@ -25,13 +25,6 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-def _value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
 def time_cells(notebook: Path, parameters: dict) -> list[dict]:
     """Run the code cells of the jupytext ``notebook`` in order, the ``parameters`` set
     after its ``parameters`` cell; return each cell's number, first line and seconds."""
@@ -61,17 +54,18 @@ def main() -> int:
     parser.add_argument("notebook", help="a notebook's stem, e.g. 09_generalization")
     parser.add_argument("--quick", action="store_true", help="the quick variant (QUICK=True)")
     parser.add_argument("--param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
-                        help="a notebook parameter (as JSON if it parses, else a string)")
+                        help="a notebook parameter (a Python literal if it parses, else a string)")
     parser.add_argument("--name", help="name of the results file (default: cells-<notebook>[-quick])")
     args = parser.parse_args()
     notebook = ROOT / "notebooks" / f"{args.notebook}.py"
     if not notebook.is_file():
         parser.error(f"{notebook}: no such notebook")
-    parameters = ({"QUICK": True} if args.quick else {}) | {name: _value(v) for name, v in args.param}
     sys.path.insert(0, str(ROOT))
+    from topicutils.execute import parameter_value
     from topicutils.paths import CACHE_ENV, RESULTS_ENV
     from topicutils.profiling import git_commit
 
+    parameters = ({"QUICK": True} if args.quick else {}) | {name: parameter_value(v) for name, v in args.param}
     commit = git_commit(ROOT)
     with tempfile.TemporaryDirectory() as scratch:
         os.environ[CACHE_ENV], os.environ[RESULTS_ENV] = f"{scratch}/cache", f"{scratch}/results"

@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from topicutils.execute import STACKED_CHAPTERS, execute_notebooks, lanes, notebook_sources
+from topicutils.execute import STACKED_CHAPTERS, execute_notebooks, lanes, notebook_sources, parameter_value
 from topicutils.models import MODELS
 
 # Each of the two notebooks leaves a mark, then waits for the other's: they end only if
@@ -62,3 +62,9 @@ def test_two_lanes_run_at_once_and_a_failure_is_named(tmp_path):
     assert "ZeroDivisionError" in str(error.value.__cause__)
     assert "09_other" in finished and "10_broken" not in finished
     assert {"03_models.ipynb", "09_other.ipynb"} <= {p.name for p in (tmp_path / "out").iterdir()}
+
+
+def test_a_command_line_parameter_is_the_literal_it_spells_else_its_text():
+    assert parameter_value("2") == 2 and parameter_value("True") is True and parameter_value("[1, 2]") == [1, 2]
+    assert parameter_value("'RF GRU'") == "RF GRU"
+    assert parameter_value("RF GRU") == "RF GRU" and parameter_value("public") == "public"

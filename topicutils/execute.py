@@ -195,6 +195,15 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
     bar.close()
 
 
+def parameter_value(text: str) -> Any:
+    """A notebook parameter given as text on a command line: the Python literal it spells
+    (``2``, ``True``, ``"RF GRU"``, ``[1, 2]``), else the text itself."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: execute the notebooks (all, or those named) into ``book/notebooks``."""
     parser = argparse.ArgumentParser(prog="python -m topicutils.execute", description=__doc__.split("\n")[0])
@@ -217,11 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     parameters: dict[str, Any] = {"QUICK": args.quick}
     if args.n_jobs is not None:
         parameters["N_JOBS"] = args.n_jobs
-    for name, value in args.parameter:
-        try:
-            parameters[name] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            parameters[name] = value
+    parameters |= {name: parameter_value(value) for name, value in args.parameter}
     try:
         check_parameters(sources, parameters)  # all checked before the first runs
     except ValueError as error:
