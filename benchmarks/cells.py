@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -63,18 +62,17 @@ def main() -> int:
     sys.path.insert(0, str(ROOT))
     from topicutils.execute import parameter_value
     from topicutils.paths import CACHE_ENV, RESULTS_ENV
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     parameters = ({"QUICK": True} if args.quick else {}) | {name: parameter_value(v) for name, v in args.param}
-    commit = git_commit(ROOT)
+    header = provenance(ROOT)  # before the run: the commit it ran
     with tempfile.TemporaryDirectory() as scratch:
         os.environ[CACHE_ENV], os.environ[RESULTS_ENV] = f"{scratch}/cache", f"{scratch}/results"
         os.chdir(notebook.parent)  # where papermill runs it
         start = time.perf_counter()
         cells = time_cells(notebook, parameters)
         total = time.perf_counter() - start
-    report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), notebook=args.notebook, parameters=parameters, cache="empty",
+    report = dict(**header, notebook=args.notebook, parameters=parameters, cache="empty",
                   total_seconds=round(total, 1), cells=cells)
     name = args.name or f"cells-{args.notebook}{'-quick' if args.quick else ''}"
     RESULTS.mkdir(exist_ok=True)

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -63,7 +61,7 @@ def main() -> None:
     from topicutils.kernels import fit_svms
     from topicutils.models import model
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -92,8 +90,7 @@ def main() -> None:
             report[name].append(dict(task=task_name, rows=int(len(data[1])), settings=len(estimators), same=same,
                                      seconds={"each setting alone": alone_seconds, "together": seconds}, **extra))
             print(name, task_name, report[name][-1]["seconds"], "same" if same else "DIFFERENT")
-    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), repeats=args.repeats, **report)
+    report = dict(**provenance(PROJECT_ROOT), repeats=args.repeats, **report)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "grids.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"written {RESULTS / 'grids.json'}")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -83,7 +82,7 @@ def main() -> None:
     from topicutils.dataset import PAPER_VARIANT, load_utterances
     from topicutils.moderator import DEFAULT_MODEL, Moderator, train_moderator
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
     from topicutils.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
     from topicutils.sequences import load_sequences, wide_sequences
 
@@ -95,8 +94,7 @@ def main() -> None:
     others = sorted(set(utterances["session"]) - {HELD_OUT})
     session = utterances[utterances["session"] == HELD_OUT].sort_values("end")
     participants = session["participant"].unique()
-    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), held_out=HELD_OUT, grids="quick" if args.quick else "full", models={})
+    report = dict(**provenance(PROJECT_ROOT), held_out=HELD_OUT, grids="quick" if args.quick else "full", models={})
     forest = train_moderator(utterances, model=DEFAULT_MODEL, sessions=others, quick=args.quick, n_jobs=2)
     sequences = load_sequences(utterances)
     wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)

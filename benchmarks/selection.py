@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -29,7 +27,7 @@ def main() -> None:
     from topicutils.experiments import Cell, paper_runner
     from topicutils.paths import PROJECT_ROOT
     from topicutils.preprocessing import make_preprocessor
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=20, help="features to select (the paper's 20)")
@@ -56,8 +54,7 @@ def main() -> None:
                              same_scores=fast["score"].tolist() == plain["score"].tolist(),
                              features=fast["feature"].tolist()))
         print(searches[-1]["task"], seconds, "same" if searches[-1]["same_scores"] else "DIFFERENT")
-    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), n_jobs=args.n_jobs, steps=args.steps, searches=searches)
+    report = dict(**provenance(PROJECT_ROOT), n_jobs=args.n_jobs, steps=args.steps, searches=searches)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"written {RESULTS / args.name}.json")

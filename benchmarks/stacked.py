@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -33,7 +31,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def main() -> None:
     from topicutils.experiments import Cell, paper_runner
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="+", default=["GRU", "LSTM"])
@@ -58,8 +56,7 @@ def main() -> None:
         if args.stack_by is not None:
             kind.stack_by = tuple(args.stack_by)
         stack_by[name] = list(kind.stack_by)
-    report = dict(commit=git_commit(PROJECT_ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), hidden=args.hidden,
+    report = dict(**provenance(PROJECT_ROOT), hidden=args.hidden,
                   batch=args.batch, seeds=args.seeds, features=args.features,
                   recurrence="compiled" if fused_recurrent.available() else "Python loop", models={})
     for name in args.models:

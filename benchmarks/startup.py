@@ -44,7 +44,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     installed = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     with tempfile.TemporaryDirectory() as empty:
@@ -52,8 +52,7 @@ def main() -> int:
         seconds = {module: {"installed bytecode": import_seconds(module, args.repeat, installed),
                             "without bytecode": import_seconds(module, args.repeat, none)}
                    for module in MODULES}
-    report = dict(commit=git_commit(ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), repeat=args.repeat, python=platform.python_version(),
+    report = dict(**provenance(ROOT), repeat=args.repeat, python=platform.python_version(),
                   import_seconds=seconds)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "startup.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -11,8 +11,6 @@ each test file (every phase of its tests, summed: what the two workers share out
 from __future__ import annotations
 
 import json
-import os
-import platform
 import re
 import subprocess
 import sys
@@ -25,7 +23,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 def main() -> int:
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import provenance
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
                "-p", "no:cacheprovider", "--durations=0"]
@@ -40,8 +38,7 @@ def main() -> int:
         by_file[name] = by_file.get(name, 0.0) + phase["seconds"]
     by_file = {name: round(seconds, 1) for name, seconds in sorted(by_file.items(), key=lambda item: -item[1])}
     summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
-    report = dict(commit=git_commit(ROOT), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                  cores=os.cpu_count(), command=" ".join(command[1:]), exit_code=run.returncode,
+    report = dict(**provenance(ROOT), command=" ".join(command[1:]), exit_code=run.returncode,
                   seconds=round(seconds, 1), summary=summary, phase_seconds=round(sum(by_file.values()), 1),
                   slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import time
 from contextlib import contextmanager
@@ -45,6 +46,13 @@ def git_commit(root: str | os.PathLike) -> str:
         return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
     commit = git("rev-parse", "HEAD") or "unknown"
     return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def provenance(root: str | os.PathLike) -> dict:
+    """What a benchmark's results file starts with: the commit of ``root`` (:func:`git_commit`),
+    the date and time, the machine's architecture and its core count."""
+    return dict(commit=git_commit(root), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
+                cores=os.cpu_count())
 
 
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
