@@ -134,7 +134,7 @@ def test_an_empty_file_is_named(small_data):
 
 def test_unknown_speaker_id_is_named(small_data):
     _edit_csv(small_data, lambda t: _set(t, 0, "active", "7"))
-    with pytest.raises(DatasetError, match="line 2, column 'active': speaker id 7"):
+    with pytest.raises(DatasetError, match="line 2, column 'active': speaker id 7 is"):
         load_utterances(small_data)
 
 

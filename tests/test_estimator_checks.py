@@ -30,7 +30,7 @@ def _expected(estimator) -> dict:
     return EXPECTED_FAILURES.get(type(estimator).__name__, {})
 
 
-@parametrize_with_checks([ThresholdHeuristic(), StackableMLPClassifier(hidden_layer_sizes=(16,), learning_rate=1e-2)],
+@parametrize_with_checks([ThresholdHeuristic(), StackableMLPClassifier(hidden_layer_sizes=(16,), learning_rate=1e-2, max_epochs=30)],
                          expected_failed_checks=_expected)
 def test_scikit_learn_estimator_checks(estimator, check):
     with warnings.catch_warnings():

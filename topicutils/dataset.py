@@ -68,23 +68,39 @@ def _fail_at(path: Path, rows: pd.Series, column: str, problem: Callable[[int], 
                        f"({int(rows.sum())} such row(s) in this file). Fix or restore the file.")
 
 
-def read_session(path: str | os.PathLike) -> pd.DataFrame:
-    """Read and check one aggregated-features CSV; return its 97 columns, numbers as floats."""
-    path = Path(path)
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found.")
+#: How the C parser reads a session's columns in the common case: numbers straight to floats.
+_FLOAT_COLUMNS = {c: "float64" for c in AGGREGATED_COLUMNS if c != "annotation"} | {"annotation": str}
+
+
+def _read_csv(path: Path, dtype) -> pd.DataFrame:
     try:
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""])
+        return pd.read_csv(path, dtype=dtype, keep_default_na=False, na_values=[""])
     except pd.errors.EmptyDataError as error:
         raise DatasetError(f"{path}: the file is empty (no header, no rows). Restore it from the dataset.") from error
     except (pd.errors.ParserError, UnicodeDecodeError) as error:
         raise DatasetError(f"{path}: not a readable CSV ({error}).") from error
-    missing = [c for c in AGGREGATED_COLUMNS if c not in raw.columns]
-    extra = [c for c in raw.columns if c not in AGGREGATED_COLUMNS]
-    if missing or extra:
-        raise DatasetError(f"{path}: columns do not match the dataset's schema; missing {missing}, "
-                           f"unexpected {extra}. Restore the file from the dataset.")
-    table = raw[list(AGGREGATED_COLUMNS)].copy()
+
+
+def _as_written(value) -> str:
+    return format(value, "g") if isinstance(value, float) else str(value)
+
+
+def _numbers_as_read(path: Path) -> pd.DataFrame | None:
+    """The file with its numbers parsed in one pass, or None if a cell is not a finite
+    number (which :func:`_check_numbers` then names)."""
+    try:
+        table = _read_csv(path, _FLOAT_COLUMNS)
+    except DatasetError:
+        raise
+    except ValueError:  # a cell the parser cannot read as a number
+        return None
+    numeric = [c for c in _FLOAT_COLUMNS if c != "annotation" and c in table.columns]
+    return None if np.isinf(table[numeric].to_numpy(dtype=float)).any() else table
+
+
+def _check_numbers(path: Path, table: pd.DataFrame) -> None:
+    """Parse each numeric column of a file read as text, in place, naming the first cell
+    that is not a finite number."""
     for column in AGGREGATED_COLUMNS:
         if column == "annotation":
             continue
@@ -96,6 +112,23 @@ def read_session(path: str | os.PathLike) -> pd.DataFrame:
         if infinite.any():
             _fail_at(path, infinite, column, lambda i: f"{table.at[i, column]!r} is not a finite number")
         table[column] = numbers.astype(float)
+
+
+def read_session(path: str | os.PathLike) -> pd.DataFrame:
+    """Read and check one aggregated-features CSV; return its 97 columns, numbers as floats."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found.")
+    parsed = _numbers_as_read(path)  # the common case; the same floats as parsing each cell as text
+    raw = parsed if parsed is not None else _read_csv(path, str)
+    missing = [c for c in AGGREGATED_COLUMNS if c not in raw.columns]
+    extra = [c for c in raw.columns if c not in AGGREGATED_COLUMNS]
+    if missing or extra:
+        raise DatasetError(f"{path}: columns do not match the dataset's schema; missing {missing}, "
+                           f"unexpected {extra}. Restore the file from the dataset.")
+    table = raw[list(AGGREGATED_COLUMNS)].copy()
+    if parsed is None:
+        _check_numbers(path, table)
     unknown = ~table["annotation"].isin(LABELS + (UNLABELLED,))
     if unknown.any():
         _fail_at(path, unknown, "annotation",
@@ -103,7 +136,7 @@ def read_session(path: str | os.PathLike) -> pd.DataFrame:
     odd_speaker = ~table["active"].isin(SPEAKERS)
     if odd_speaker.any():
         _fail_at(path, odd_speaker, "active",
-                 lambda i: f"speaker id {raw.at[i, 'active']} is not one of {SPEAKERS}")
+                 lambda i: f"speaker id {_as_written(raw.at[i, 'active'])} is not one of {SPEAKERS}")
     table["active"] = table["active"].astype(int)
     return table
 
