@@ -3,6 +3,7 @@ editable copies of it for the bad-input tests."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -100,3 +101,13 @@ def synthetic_sequences(table, signal: float = 3.0):
     for name in ("acoustic_energy_max", "acoustic_energy_mean", "kinect_head_to_robot_speaker"):
         values[:, 9:, SEQUENCE_SIGNALS.index(name)] += signal * codes[:, None]
     return wide_sequences(values, SEQUENCE_SIGNALS)
+
+
+def require_compiled() -> None:
+    """Fail where the compiled library (topicutils.fused_recurrent) did not build; skip
+    where it is turned off."""
+    from topicutils import fused_recurrent
+
+    if os.environ.get(fused_recurrent.FUSED_ENV) == "0":
+        pytest.skip(f"{fused_recurrent.FUSED_ENV}=0 turns the compiled library off")
+    assert fused_recurrent.available(), "the compiled library did not build (see the warning)"

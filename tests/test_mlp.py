@@ -103,3 +103,35 @@ def test_in_a_grid_search_each_fit_stops_on_its_folds_validation_rows(monkeypatc
             assert not fit_rows & val_rows  # no duplicate on both sides
             assert len(X_fit) > len(train)  # oversampled, training side only
     assert all(torch.is_tensor(d[0]) for d in seen)
+
+
+@pytest.mark.parametrize("hidden", [(6,), (6, 5)])
+@pytest.mark.parametrize("members", [None, [0, 2]])
+def test_the_compiled_training_step_is_autograds_bit_for_bit(hidden, members):
+    """Losses and every gradient of the compiled step equal those of the forward pass, the
+    row-weighted cross-entropy plus the L2 penalty per row and autograd, exactly: for every
+    member or some, with one hidden layer or two, members of different inputs."""
+    from conftest import require_compiled
+    from topicutils.mlp import MLPStack
+
+    require_compiled()
+    generator = torch.Generator().manual_seed(9)
+    stack = MLPStack(5, hidden, 3, [1e-4, 0.5, 2.0], [torch.Generator().manual_seed(k) for k in range(3)], [5, 3, 5])
+    all_x = torch.randn(60, 5, generator=generator)
+    stepped = 3 if members is None else len(members)
+    index = torch.randint(0, 60, (stepped, 7), generator=generator)
+    targets = torch.randint(0, 3, (stepped * 7,), generator=generator)
+    count = torch.tensor([7.0, 5.0, 6.0][:stepped])
+    weight = (torch.arange(7)[None] < count[:, None]).float() / count[:, None]  # short batches padded
+    chosen = None if members is None else torch.tensor(members)
+    logits = stack(all_x[index], members=chosen)
+    losses = torch.nn.functional.cross_entropy(logits.reshape(-1, 3), targets, reduction="none").view(stepped, -1)
+    expected = (losses * weight).sum(dim=1) + stack.penalty(chosen) / count
+    expected.sum().backward()
+    grads = [p.grad.clone() for p in stack.parameters()]
+    for p in stack.parameters():
+        p.grad = None
+    compiled = stack.compiled_step(all_x, index, None, None, targets, weight, chosen, count=count)
+    assert torch.equal(compiled, expected.detach())
+    for k, (p, grad) in enumerate(zip(stack.parameters(), grads)):
+        assert p.grad.shape == grad.shape and torch.equal(p.grad, grad), k

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 import torch
+from conftest import require_compiled
 from sklearn.base import clone
 
 from topicutils.preprocessing import SequenceScaler
@@ -178,7 +177,7 @@ def test_the_masked_optimiser_is_adam_and_leaves_members_out_untouched():
 def test_the_compiled_optimiser_step_is_the_tensor_operations_bit_for_bit():
     """The compiled Adam step gives the values of the tensor operations exactly, for every
     member or some, with a parameter that has no gradient, over steps whose moments grow."""
-    _require_compiled()
+    require_compiled()
     generator = torch.Generator().manual_seed(5)
     shapes = [(4, 7, 3), (4, 6), (4, 2, 33)]  # 93 values a member: vector loops end with a remainder
     start = [torch.randn(shape, generator=generator) for shape in shapes]
@@ -215,7 +214,7 @@ def test_the_compiled_training_step_is_autograds_bit_for_bit(cell, masked, membe
     """Losses and every gradient of the compiled step equal those of the forward pass, the
     row-weighted cross-entropy and autograd, exactly: for every member or some, with and
     without dropout masks (as fit_together steps a stack)."""
-    _require_compiled()
+    require_compiled()
     generator = torch.Generator().manual_seed(8)
     stack = RecurrentStack(5, [6, 6, 6], 3, cell, [torch.Generator().manual_seed(k) for k in range(3)])
     all_x = torch.randn(60, 17, 5, generator=generator)
@@ -269,17 +268,8 @@ def recurrence(request, monkeypatch):
     if request.param == "python":
         monkeypatch.setattr(fused_recurrent, "available", lambda: False)
     else:
-        _require_compiled()
+        require_compiled()
     return request.param
-
-
-def _require_compiled() -> None:
-    """Fail where the compiled recurrence did not build; skip where it is turned off."""
-    from topicutils import fused_recurrent
-
-    if os.environ.get(fused_recurrent.FUSED_ENV) == "0":
-        pytest.skip(f"{fused_recurrent.FUSED_ENV}=0 turns the compiled recurrence off")
-    assert fused_recurrent.available(), "the compiled recurrence did not build (see the warning)"
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
@@ -344,7 +334,7 @@ def test_the_compiled_recurrence_is_the_python_loop_with_recurrent_dropout(cell,
     from topicutils.fused_recurrent import FusedUnrolled
     from topicutils.recurrent import _Unrolled
 
-    _require_compiled()
+    require_compiled()
     projected, w_state, inner, mask, generator = _recurrence_inputs(cell, 3, 3, 5, 12, masked)
     upstream = torch.randn(3, 5, 12, generator=generator)
     results = []
@@ -364,7 +354,7 @@ def test_the_compiled_last_state_without_gradients_is_the_differentiable_one(cel
     pass (member by member) and gives the last state that the differentiable pass gives."""
     from topicutils.fused_recurrent import FusedUnrolled, last_state
 
-    _require_compiled()
+    require_compiled()
     projected, w_state, inner, mask, _ = _recurrence_inputs(cell, 4, 4, 37, 10, masked)
     kept = FusedUnrolled.apply(projected.requires_grad_(), w_state, inner, mask, cell)
     assert kept.requires_grad

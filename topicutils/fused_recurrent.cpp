@@ -1,7 +1,8 @@
 // The recurrence of topicutils.recurrent.unroll and the backward pass of its _Unrolled,
 // each step's element-wise work done in one pass over the units instead of a dozen tensor
 // operations (topicutils/fused_recurrent.py builds and loads it; a test holds it equal to
-// the Python loop). The matrix products stay with ATen (at::bmm).
+// the Python loop). The matrix products stay with ATen (at::bmm). The same library holds
+// the stacked networks' Adam step and whole training steps (train_step, mlp_train_step).
 //
 // Layouts (all contiguous floats): projected (m, steps, batch, gates, width); w_state
 // (m, width, gates*width); inner (m, width), GRU only; state_mask (m, batch, width) or an
@@ -415,6 +416,54 @@ std::vector<at::Tensor> train_step(const at::Tensor& all_x, const at::Tensor& in
   return out;
 }
 
+// An MLP stack's whole training step (topicutils.mlp.MLPStack.compiled_step): the forward
+// pass of MLPStack.forward (baddbmm and ReLU per layer), the row-weighted cross-entropy
+// plus each member's L2 penalty (MLPStack.penalty) over its batch's row count, and the
+// backward pass, with the ATen operations autograd runs for them, in its order.
+std::vector<at::Tensor> mlp_train_step(const at::Tensor& all_x, const at::Tensor& index, const at::Tensor& targets,
+                                       const at::Tensor& weight, const at::Tensor& count, const at::Tensor& alphas,
+                                       const std::vector<at::Tensor>& weights, const std::vector<at::Tensor>& biases,
+                                       const at::Tensor& members) {
+  TORCH_CHECK(!weights.empty() && weights.size() == biases.size(), "an MLPStack's weights and biases, layer by layer");
+  const bool pick = members.numel() > 0;
+  const auto take = [&](const at::Tensor& p) { return pick ? p.index({members}) : p; };
+  const size_t layers = weights.size();
+  std::vector<at::Tensor> w(layers), inputs(layers);  // each layer's weights and input (a ReLU's output)
+  auto h = all_x.index({index});
+  for (size_t i = 0; i < layers; ++i) {
+    w[i] = take(weights[i]);
+    inputs[i] = h;
+    h = at::baddbmm(take(biases[i]).unsqueeze(1), h, w[i]);
+    if (i + 1 < layers) h = at::relu(h);
+  }
+  const int64_t M = h.size(0), batch = h.size(1), classes = h.size(2);
+  const auto flat = h.reshape({-1, classes});
+  const auto log_p = at::log_softmax(flat, 1, flat.scalar_type());
+  const auto nll = at::nll_loss_forward(log_p, targets, {}, at::Reduction::None, -100);
+  auto squares = at::pow(w[0], 2).sum({1, 2});  // Python's sum() of the layers' squared weights, in order
+  for (size_t i = 1; i < layers; ++i) squares = squares + at::pow(w[i], 2).sum({1, 2});
+  const auto half_alpha = 0.5 * take(alphas);
+  const auto per_member = (std::get<0>(nll).view({M, -1}) * weight).sum(1) + half_alpha * squares / count;
+  // backward, as autograd runs it from per_member.sum()
+  const auto d_losses = weight.reshape({-1}).contiguous();
+  const auto d_log_p = at::nll_loss_backward(d_losses, log_p, targets, {}, at::Reduction::None, -100, std::get<1>(nll));
+  auto d_out = at::_log_softmax_backward_data(d_log_p, log_p, 1, flat.scalar_type()).view({M, batch, classes});
+  const auto d_squares = (at::ones({M}, per_member.options()) / count * half_alpha).view({M, 1, 1});
+  std::vector<at::Tensor> d_w(layers), d_b(layers);
+  for (size_t i = layers; i-- > 0;) {
+    d_b[i] = d_out.sum({1}, true).squeeze(1);
+    d_w[i] = inputs[i].transpose(1, 2).bmm(d_out) + d_squares * (2.0 * w[i].pow(1.0));  // the loss's and the penalty's
+    if (i > 0) d_out = at::threshold_backward(d_out.bmm(w[i].transpose(1, 2)), inputs[i], 0);
+  }
+  std::vector<at::Tensor> out = {per_member};
+  const auto place = [&](const at::Tensor& p, const at::Tensor& grad) {
+    return pick ? at::zeros_like(p).index_put_({members}, grad, true) : grad;
+  };
+  for (size_t i = 0; i < layers; ++i) out.push_back(place(weights[i], d_w[i]));
+  for (size_t i = 0; i < layers; ++i) out.push_back(place(biases[i], d_b[i]));
+  return out;
+}
+
 }  // namespace
 
 TORCH_LIBRARY(topicutils_fused, library) {
@@ -422,4 +471,5 @@ TORCH_LIBRARY(topicutils_fused, library) {
   library.def("backward", &backward);
   library.def("adam", &adam);
   library.def("train_step", &train_step);
+  library.def("mlp_train_step", &mlp_train_step);
 }

@@ -17,10 +17,11 @@ nothing for a backward pass and runs member by member, so that its state stays i
 however many rows it has. The same library holds the optimiser step of every stacked
 network (LSTM, GRU and MLP, :class:`topicutils.stacked._MaskedAdam`): two compiled passes
 over each member's values instead of a dozen tensor operations, equal to them bit for bit;
-and a recurrent stack's whole training step (``train_step``,
-:meth:`topicutils.recurrent.RecurrentStack.compiled_step`): forward pass, weighted
-cross-entropy and backward pass in one call, with the ATen operations autograd would run,
-so that its losses and gradients are autograd's bit for bit.
+and a stack's whole training step (``train_step``,
+:meth:`topicutils.recurrent.RecurrentStack.compiled_step`; ``mlp_train_step``,
+:meth:`topicutils.mlp.MLPStack.compiled_step`): forward pass, weighted cross-entropy (and
+the MLP's L2 penalty) and backward pass in one call, with the ATen operations autograd
+would run, so that its losses and gradients are autograd's bit for bit.
 
 Where it cannot be built (no compiler), or where ``$TOPICUTILS_FUSED=0`` asks so,
 :func:`available` is false and the Python loop is used. The two agree to float rounding

@@ -18,6 +18,7 @@ import torch
 from sklearn.utils import check_array
 from torch import nn
 
+from topicutils import fused_recurrent
 from topicutils.stacked import StackableClassifier
 
 
@@ -69,6 +70,24 @@ class MLPStack(nn.Module):
         """Each member's L2 penalty, ``alpha / 2`` times its squared weights (biases aside)."""
         pick = slice(None) if members is None else members
         return 0.5 * self.alphas[pick] * sum((w[pick] ** 2).sum(dim=(1, 2)) for w in self.weights)
+
+    def compiled_step(self, all_x, index, input_mask, state_mask, targets, weight, members=None, count=None):
+        """One training step in one compiled call (:mod:`topicutils.fused_recurrent`): set
+        every parameter's gradient and return each stepped member's loss, its row-weighted
+        cross-entropy plus its :meth:`penalty` over its batch's ``count`` of rows, the
+        values that :meth:`forward`, the penalty and autograd give, bit for bit. The rows
+        are ``all_x[index]`` (``index``: members × batch), classes ``targets``
+        (members·batch), loss weights ``weight`` (members × batch); the masks are unused.
+        None without the compiled library: then train through :meth:`forward`."""
+        if not fused_recurrent.available():
+            return None
+        with torch.no_grad():
+            out = torch.ops.topicutils_fused.mlp_train_step(
+                all_x, index, targets, weight, count, self.alphas, list(self.weights), list(self.biases),
+                torch.empty(0, dtype=torch.long) if members is None else members)
+        for p, grad in zip(self.parameters(), out[1:]):
+            p.grad = grad
+        return out[0]
 
     def member(self, k: int) -> MLPStack:
         """A stack of one: a copy of member ``k``, at its own inputs."""

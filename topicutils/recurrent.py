@@ -161,15 +161,16 @@ class RecurrentStack(nn.Module):
         w_output = _times(self.w_output[pick], None if units is None else units[:, :, None])
         return torch.bmm(h, w_output) + self.b_output[pick][:, None]
 
-    def compiled_step(self, all_x, index, input_mask, state_mask, targets, weight, members=None):
+    def compiled_step(self, all_x, index, input_mask, state_mask, targets, weight, members=None, count=None):
         """One training step in one compiled call (:mod:`topicutils.fused_recurrent`): set
         every parameter's gradient and return each stepped member's loss, the values that
         :meth:`forward`, the row-weighted cross-entropy and autograd give, bit for bit.
 
         The rows are ``all_x[index]`` (``index``: members × batch), with the masks as
         :meth:`forward` takes them, classes ``targets`` (members·batch) and loss weights
-        ``weight`` (members × batch). None where it does not apply (members of different
-        hidden sizes, or no compiled library): then train through :meth:`forward`."""
+        ``weight`` (members × batch); ``count`` is unused (no penalty). None where it does
+        not apply (members of different hidden sizes, or no compiled library): then train
+        through :meth:`forward`."""
         if min(self.hidden_sizes) < max(self.hidden_sizes) or not fused_recurrent.available():
             return None
         params = [self.w_input, self.b_input, self.w_state, self.b_state, self.w_output, self.b_output]

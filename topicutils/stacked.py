@@ -17,7 +17,8 @@ zero, so a member learns as it would alone whatever its neighbours' inputs. :cla
 gives them ``fit``, ``predict_proba`` and ``predict`` from one more hook, ``_forward(inputs)``
 (the fitted network's logits). A stack may also have ``compiled_step`` (the recurrent one
 has): a whole training step in one call, the same losses and gradients as the forward
-pass and autograd give, or None where it does not apply.
+pass (and ``penalty``, over each batch's ``count`` of rows) and autograd give, or None
+where it does not apply.
 """
 
 from __future__ import annotations
@@ -236,7 +237,7 @@ def fit_together(estimators, datasets, progress: bool = False):
             per_member = None
             if hasattr(stack, "compiled_step"):  # the same step in one call, where the stack has one
                 per_member = stack.compiled_step(all_x, index, *masks, all_y[index].reshape(-1),
-                                                 plan.weight[active, step], subset)
+                                                 plan.weight[active, step], subset, count=plan.count[active, step])
             if per_member is None:
                 logits = stack(all_x[index], *masks, members=subset)
                 losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), all_y[index].reshape(-1),
