@@ -90,7 +90,7 @@ def _numbers_as_read(path: Path) -> pd.DataFrame | None:
     number (which :func:`_check_numbers` then names)."""
     try:
         table = _read_csv(path, _FLOAT_COLUMNS)
-    except DatasetError:
+    except DatasetError:  # an unreadable file (a DatasetError is a ValueError too)
         raise
     except ValueError:  # a cell the parser cannot read as a number
         return None

@@ -15,8 +15,8 @@ logits (members, batch, classes), with ``member(k)`` at its own width and ``widt
 inputs than the widest get zero columns: their weights on these get no gradient and stay
 zero, so a member learns as it would alone whatever its neighbours' inputs. :class:`StackableClassifier`
 gives them ``fit``, ``predict_proba`` and ``predict`` from one more hook, ``_forward(inputs)``
-(the fitted network's logits). A stack may also have ``compiled_step`` (the recurrent one
-has): a whole training step in one call, the same losses and gradients as the forward
+(the fitted network's logits). A stack may also have ``compiled_step`` (the recurrent and MLP
+stacks have): a whole training step in one call, the same losses and gradients as the forward
 pass (and ``penalty``, over each batch's ``count`` of rows) and autograd give, or None
 where it does not apply.
 """
