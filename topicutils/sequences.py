@@ -82,21 +82,6 @@ def _series(path: Path, index: int, entry: dict, key: str) -> np.ndarray:
     return array
 
 
-def _signal(path: Path, entries: list[dict], key: str) -> np.ndarray:
-    """One signal of every entry as (entries, 17) floats, NaN rows for null arrays; the
-    entries are converted together, and one at a time only to name a bad one."""
-    present = [i for i, entry in enumerate(entries) if entry.get(key) is not None]
-    out = np.full((len(entries), N_STEPS), np.nan)
-    try:
-        block = np.array([entries[i][key] for i in present], dtype=float)
-    except (TypeError, ValueError):  # ragged or not numbers: named below
-        block = None
-    if block is None or block.shape != (len(present), N_STEPS):
-        block = np.array([_series(path, i, entries[i], key) for i in present]).reshape(len(present), N_STEPS)
-    out[present] = block
-    return out
-
-
 def read_sequence_file(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Parse one session's JSON into arrays: ``values``, ``stamps``, ``start``, ``end``,
     ``annotation``; raises :class:`DatasetError` naming the entry and key of any problem."""
@@ -113,8 +98,10 @@ def read_sequence_file(path: str | os.PathLike) -> dict[str, np.ndarray]:
         if absent:
             raise DatasetError(f"{path}, entry {index}: missing key(s) {absent}. Restore the file.")
     return dict(
-        values=np.stack([_signal(path, entries, k) for k in SEQUENCE_SIGNALS], axis=-1),
-        stamps=np.stack([_signal(path, entries, k) for k in STAMPS], axis=-1),
+        values=np.stack([np.stack([_series(path, i, e, k) for k in SEQUENCE_SIGNALS], axis=-1)
+                         for i, e in enumerate(entries)]) if entries else np.empty((0, N_STEPS, len(SEQUENCE_SIGNALS))),
+        stamps=np.stack([np.stack([_series(path, i, e, k) for k in STAMPS], axis=-1)
+                         for i, e in enumerate(entries)]) if entries else np.empty((0, N_STEPS, 2)),
         start=np.array([e["start"] for e in entries], dtype=float),
         end=np.array([e["end"] for e in entries], dtype=float),
         annotation=np.array([e["annotation"] for e in entries], dtype=str),
