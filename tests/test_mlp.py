@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import require_compiled
 from sklearn.base import clone
 from sklearn.datasets import make_classification
 from sklearn.exceptions import NotFittedError
 
 from topicutils import search as search_module
-from topicutils.mlp import StackableMLPClassifier
+from topicutils.mlp import MLPStack, StackableMLPClassifier
 from topicutils.stacked import fit_together
 
 
@@ -111,9 +112,6 @@ def test_the_compiled_training_step_is_autograds_bit_for_bit(hidden, members):
     """Losses and every gradient of the compiled step equal those of the forward pass, the
     row-weighted cross-entropy plus the L2 penalty per row and autograd, exactly: for every
     member or some, with one hidden layer or two, members of different inputs."""
-    from conftest import require_compiled
-    from topicutils.mlp import MLPStack
-
     require_compiled()
     generator = torch.Generator().manual_seed(9)
     stack = MLPStack(5, hidden, 3, [1e-4, 0.5, 2.0], [torch.Generator().manual_seed(k) for k in range(3)], [5, 3, 5])
