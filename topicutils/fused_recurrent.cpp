@@ -12,6 +12,7 @@
 #include <torch/library.h>
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 namespace {
@@ -361,6 +362,21 @@ void adam(const std::vector<at::Tensor>& params, const std::vector<at::Tensor>& 
 // each parameter, of its full size (zero for members not stepped). Every value is the one
 // autograd gives: the same ATen operations on the same operands, in the same layouts, and
 // the pieces that autograd sums with zeros (slices, an index) put in place.
+// The row-weighted cross-entropy of logits (m, batch, classes), as
+// torch.nn.functional.cross_entropy(reduction="none") weighted per row and summed per
+// member, and its gradient as autograd gives it from the members' sum: {per_member, d_logits}.
+std::pair<at::Tensor, at::Tensor> weighted_cross_entropy(const at::Tensor& logits, const at::Tensor& targets,
+                                                         const at::Tensor& weight) {
+  const int64_t M = logits.size(0), batch = logits.size(1), classes = logits.size(2);
+  const auto flat = logits.reshape({-1, classes});
+  const auto log_p = at::log_softmax(flat, 1, flat.scalar_type());
+  const auto nll = at::nll_loss_forward(log_p, targets, {}, at::Reduction::None, -100);
+  const auto per_member = (std::get<0>(nll).view({M, -1}) * weight).sum(1);
+  const auto d_losses = weight.reshape({-1}).contiguous();  // one times each row's weight
+  const auto d_log_p = at::nll_loss_backward(d_losses, log_p, targets, {}, at::Reduction::None, -100, std::get<1>(nll));
+  return {per_member, at::_log_softmax_backward_data(d_log_p, log_p, 1, flat.scalar_type()).view({M, batch, classes})};
+}
+
 std::vector<at::Tensor> train_step(const at::Tensor& all_x, const at::Tensor& index, const at::Tensor& input_mask,
                                    const at::Tensor& state_mask, const at::Tensor& targets, const at::Tensor& weight,
                                    const std::vector<at::Tensor>& params, const at::Tensor& members, bool gru) {
@@ -385,16 +401,7 @@ std::vector<at::Tensor> train_step(const at::Tensor& all_x, const at::Tensor& in
   projected.reset();  // freed where autograd frees it, so that later buffers reuse its memory
   const auto w_output = take(params[4]);
   const auto logits = at::bmm(pass[0], w_output) + take(params[5]).unsqueeze(1);
-  // the loss, as torch.nn.functional.cross_entropy(reduction="none") weighted per row and summed
-  const int64_t classes = logits.size(2);
-  const auto flat = logits.reshape({-1, classes});
-  const auto log_p = at::log_softmax(flat, 1, flat.scalar_type());
-  const auto nll = at::nll_loss_forward(log_p, targets, {}, at::Reduction::None, -100);
-  const auto per_member = (std::get<0>(nll).view({M, -1}) * weight).sum(1);
-  // backward, as autograd runs it from per_member.sum()
-  const auto d_losses = weight.reshape({-1}).contiguous();  // one times each row's weight
-  const auto d_log_p = at::nll_loss_backward(d_losses, log_p, targets, {}, at::Reduction::None, -100, std::get<1>(nll));
-  const auto d_logits = at::_log_softmax_backward_data(d_log_p, log_p, 1, flat.scalar_type()).view({M, batch, classes});
+  const auto [per_member, d_logits] = weighted_cross_entropy(logits, targets, weight);  // and backward from here
   const auto d_b_output = d_logits.sum({1}, true).squeeze(1);
   const auto d_h = d_logits.bmm(w_output.transpose(1, 2));
   const auto d_w_output = pass[0].transpose(1, 2).bmm(d_logits);
@@ -436,18 +443,13 @@ std::vector<at::Tensor> mlp_train_step(const at::Tensor& all_x, const at::Tensor
     h = at::baddbmm(take(biases[i]).unsqueeze(1), h, w[i]);
     if (i + 1 < layers) h = at::relu(h);
   }
-  const int64_t M = h.size(0), batch = h.size(1), classes = h.size(2);
-  const auto flat = h.reshape({-1, classes});
-  const auto log_p = at::log_softmax(flat, 1, flat.scalar_type());
-  const auto nll = at::nll_loss_forward(log_p, targets, {}, at::Reduction::None, -100);
+  const int64_t M = h.size(0);
+  auto [loss, d_out] = weighted_cross_entropy(h, targets, weight);
   auto squares = at::pow(w[0], 2).sum({1, 2});  // Python's sum() of the layers' squared weights, in order
   for (size_t i = 1; i < layers; ++i) squares = squares + at::pow(w[i], 2).sum({1, 2});
   const auto half_alpha = 0.5 * take(alphas);
-  const auto per_member = (std::get<0>(nll).view({M, -1}) * weight).sum(1) + half_alpha * squares / count;
+  const auto per_member = loss + half_alpha * squares / count;
   // backward, as autograd runs it from per_member.sum()
-  const auto d_losses = weight.reshape({-1}).contiguous();
-  const auto d_log_p = at::nll_loss_backward(d_losses, log_p, targets, {}, at::Reduction::None, -100, std::get<1>(nll));
-  auto d_out = at::_log_softmax_backward_data(d_log_p, log_p, 1, flat.scalar_type()).view({M, batch, classes});
   const auto d_squares = (at::ones({M}, per_member.options()) / count * half_alpha).view({M, 1, 1});
   std::vector<at::Tensor> d_w(layers), d_b(layers);
   for (size_t i = layers; i-- > 0;) {
