@@ -10,7 +10,9 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
-from topicutils.kernels import fit_svms, precomputable
+import pytest
+
+from topicutils.kernels import fit_predict_precomputed, fit_svms, precomputable
 from topicutils.search import FoldGridSearchCV
 
 
@@ -36,3 +38,29 @@ def test_the_search_keeps_plain_svms_of_the_chosen_setting():
         assert type(model) is SVC and model.kernel == "rbf" and model.get_params()["C"] == search.best_params_["model__C"]
         plain = Pipeline([("scale", StandardScaler()), ("model", SVC(**model.get_params()))]).fit(X.iloc[train], y[train])
         np.testing.assert_array_equal(fold.decision_function(X), plain.decision_function(X))
+
+
+@pytest.mark.parametrize("n_classes", [2, 3])
+def test_libsvm_called_directly_predicts_as_svc_does(n_classes):
+    X, y = make_classification(260, 6, n_informative=4, n_classes=n_classes, weights=[0.6] + [0.4 / (n_classes - 1)] *
+                               (n_classes - 1), flip_y=0.1, random_state=n_classes)
+    labels = np.array(["not appropriate", "appropriate", "needed"])[y]  # strings, as the tasks' classes are
+    train, val = np.arange(180), np.arange(180, 260)
+    squared = ((X[:, None, :] - X[None, train, :]) ** 2).sum(axis=-1)
+    weight = {labels[0]: 3.0}
+    seen = set()
+    for gamma in (0.02, 0.2, 2.0):
+        kernel = np.exp(-gamma * squared)
+        for svm in (SVC(C=c, class_weight=w, shrinking=s) for c in (0.1, 1, 100) for w in (None, "balanced", weight)
+                    for s in (True, False)):
+            plain = SVC(**svm.get_params() | dict(kernel="precomputed")).fit(kernel[train], labels[train])
+            direct = fit_predict_precomputed(svm, kernel[train], labels[train], kernel[val])
+            np.testing.assert_array_equal(direct, plain.predict(kernel[val]))
+            seen.add(tuple(direct))
+    assert len(seen) > 5  # the settings give different models
+    with pytest.raises(ValueError, match="one class only"):
+        fit_predict_precomputed(SVC(), kernel[:3, :3], np.repeat(labels[0], 3), kernel[3:5, :3])
+    with pytest.raises(ValueError, match="rows x 180 training rows"):
+        fit_predict_precomputed(SVC(), kernel[train], labels[train], kernel[val, :10])
+    with pytest.raises(ValueError, match="broken ties"):
+        fit_predict_precomputed(SVC(break_ties=True), kernel[train], labels[train], kernel[val])

@@ -11,6 +11,13 @@ SVMs of the chosen setting, fitted on the same rows (:class:`KernelFit`).
 The kernel is computed in another order than libsvm's own, so its values can differ in
 the last bit. The grid's scores and choice are those of ``GridSearchCV``
 (``tests/test_search.py``).
+
+The grid and the forward selection train thousands of SVMs on precomputed kernels, most
+of them small. On a few hundred rows, ``SVC.fit`` and ``predict`` spent most of their
+time on their per-call checks, not in libsvm. :func:`fit_predict_precomputed` calls
+libsvm as they do, from scikit-learn's private ``sklearn.svm._libsvm``, after checking
+once what they check each time. scikit-learn is pinned, and ``tests/test_kernels.py``
+holds its predictions equal to ``SVC``'s.
 """
 
 from __future__ import annotations
@@ -20,8 +27,9 @@ from typing import NamedTuple
 import numpy as np
 from sklearn.base import clone
 from sklearn.metrics.pairwise import euclidean_distances
-from sklearn.svm import SVC
-from sklearn.utils import check_array
+from sklearn.svm import SVC, _libsvm
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils.class_weight import compute_class_weight
 
 
 def rbf_gamma(svm: SVC, X: np.ndarray) -> float:
@@ -36,6 +44,37 @@ def precomputable(estimator) -> bool:
     """Whether an estimator is an RBF SVM that :func:`fit_svms` can train on precomputed
     kernels (not one with Platt's probabilities, which draw their own folds)."""
     return type(estimator) is SVC and estimator.kernel == "rbf" and estimator.probability is not True
+
+
+def fit_predict_precomputed(svm: SVC, kernel: np.ndarray, y, validation_kernel: np.ndarray) -> np.ndarray:
+    """The classes that ``svm``'s settings with ``kernel="precomputed"``, fitted on the
+    training rows' ``kernel`` (rows x rows) and classes ``y``, predict for the rows of
+    ``validation_kernel`` (rows x training rows): ``SVC.fit`` and ``predict``'s result,
+    with finite kernels taken as given."""
+    if not precomputable(svm) or svm.break_ties:
+        raise ValueError(f"fit_predict_precomputed takes an RBF SVC without Platt's probabilities or broken ties, "
+                         f"not {svm!r}")
+    kernel, validation_kernel = (np.ascontiguousarray(k, dtype=np.float64) for k in (kernel, validation_kernel))
+    if kernel.shape != (len(kernel), len(kernel)) or validation_kernel.shape[1:] != (len(kernel),):
+        raise ValueError(f"a training kernel of rows x rows and a validation kernel of rows x {len(kernel)} training "
+                         f"rows are needed, not {kernel.shape} and {validation_kernel.shape}")
+    classes, codes = np.unique(np.asarray(y), return_inverse=True)
+    if len(classes) < 2:
+        raise ValueError(f"the training rows hold one class only ({classes[0]!r}): an SVM needs two or more")
+    weights = (np.ones(len(classes)) if svm.class_weight is None
+               else compute_class_weight(svm.class_weight, classes=classes, y=np.asarray(y)))
+    seed = check_random_state(svm.random_state).randint(np.iinfo("i").max)  # SVC.fit draws it (libsvm ignores it here)
+    support, vectors, n_support, dual, intercept, prob_a, prob_b, _, _ = _libsvm.fit(
+        kernel, codes.astype(np.float64), svm_type=0, sample_weight=np.empty(0), class_weight=weights,
+        kernel="precomputed", C=svm.C, nu=svm.nu, probability=False, degree=svm.degree, shrinking=svm.shrinking,
+        tol=svm.tol, cache_size=svm.cache_size, coef0=svm.coef0, gamma=0.0, epsilon=svm.epsilon,
+        max_iter=svm.max_iter, random_seed=seed)
+    if not (np.isfinite(dual).all() and np.isfinite(intercept).all()):
+        raise ValueError("the SVM's dual coefficients or intercepts are not finite: check the kernel's values")
+    predicted = _libsvm.predict(validation_kernel, support, vectors, n_support, dual, intercept, prob_a, prob_b,
+                                svm_type=0, kernel="precomputed", degree=svm.degree, coef0=svm.coef0, gamma=0.0,
+                                cache_size=svm.cache_size)
+    return classes.take(predicted.astype(np.intp))
 
 
 class KernelFit(NamedTuple):
@@ -61,6 +100,5 @@ def fit_svms(estimators, datasets, progress: bool = False) -> list[KernelFit]:
         for kernel, squared in zip(kernels, distances):
             np.exp(np.multiply(squared, -gamma, out=kernel), out=kernel)
         for i in (i for i, g in enumerate(gammas) if g == gamma):
-            model = clone(estimators[i]).set_params(kernel="precomputed").fit(kernels[0], y)
-            fitted[i] = KernelFit(estimators[i], model.predict(kernels[1]))
+            fitted[i] = KernelFit(estimators[i], fit_predict_precomputed(estimators[i], kernels[0], y, kernels[1]))
     return fitted

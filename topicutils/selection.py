@@ -27,7 +27,6 @@ import numpy as np
 import pandas as pd
 from imblearn.under_sampling import RandomUnderSampler
 from joblib import Parallel, delayed, effective_n_jobs
-from sklearn import config_context
 from sklearn.base import clone
 from sklearn.metrics import get_scorer
 from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
@@ -35,7 +34,7 @@ from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
 from topicutils.evaluate import macro_f1
-from topicutils.kernels import precomputable, rbf_gamma
+from topicutils.kernels import fit_predict_precomputed, precomputable, rbf_gamma
 
 
 def selected_set_size(top_k: int, quick: bool) -> int:
@@ -85,7 +84,6 @@ def rbf_cv_scores(svm: SVC, X: np.ndarray, y: np.ndarray, folds, base: list[int]
                   ) -> np.ndarray:
     """Mean validation macro F1 of the RBF SVM ``svm`` on the columns ``base + [c]`` of ``X``,
     for each column ``c`` of ``candidates``: :func:`cv_score` for each, from precomputed kernels."""
-    precomputed = clone(svm).set_params(kernel="precomputed")
     scores = np.empty((len(folds), len(candidates)))
     for f, (train, val) in enumerate(folds):
         rows, n = np.concatenate([train, val]), len(train)
@@ -100,9 +98,7 @@ def rbf_cv_scores(svm: SVC, X: np.ndarray, y: np.ndarray, folds, base: list[int]
             kernel += chosen
             kernel *= -rbf_gamma(svm, X[np.ix_(train, base + [column])])
             np.exp(kernel, out=kernel)
-            with config_context(assume_finite=True):  # finite by construction: spare checking 2 x 250,000 values
-                model = clone(precomputed).fit(kernel[:n], y[train])
-                scores[f, i] = macro_f1(y[val], model.predict(kernel[n:]))
+            scores[f, i] = macro_f1(y[val], fit_predict_precomputed(svm, kernel[:n], y[train], kernel[n:]))
     return scores.mean(axis=0)
 
 
