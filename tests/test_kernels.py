@@ -3,6 +3,7 @@ search keeps plain RBF SVMs."""
 
 from __future__ import annotations
 
+import ctypes
 import numpy as np
 import pandas as pd
 from sklearn.datasets import make_classification
@@ -64,3 +65,13 @@ def test_libsvm_called_directly_predicts_as_svc_does(n_classes):
         fit_predict_precomputed(SVC(), kernel[train], labels[train], kernel[val, :10])
     with pytest.raises(ValueError, match="broken ties"):
         fit_predict_precomputed(SVC(break_ties=True), kernel[train], labels[train], kernel[val])
+
+
+def test_libsvm_called_directly_keeps_quiet(capfd):
+    from sklearn.svm import _libsvm
+
+    _libsvm.set_verbosity_wrap(1)  # as in a new process, before any SVC.fit: libsvm prints its progress
+    kernel = np.exp(-np.subtract.outer(np.arange(40.0), np.arange(40.0)) ** 2 / 50)
+    fit_predict_precomputed(SVC(), kernel, np.arange(40) % 2, kernel)
+    ctypes.CDLL(None).fflush(None)  # libsvm writes with C's stdio
+    assert "optimization finished" not in capfd.readouterr().out

@@ -64,6 +64,7 @@ def fit_predict_precomputed(svm: SVC, kernel: np.ndarray, y, validation_kernel: 
     weights = (np.ones(len(classes)) if svm.class_weight is None
                else compute_class_weight(svm.class_weight, classes=classes, y=np.asarray(y)))
     seed = check_random_state(svm.random_state).randint(np.iinfo("i").max)  # SVC.fit draws it (libsvm ignores it here)
+    _libsvm.set_verbosity_wrap(svm.verbose)  # libsvm's own setting, for the process: SVC.fit sets it each time
     support, vectors, n_support, dual, intercept, prob_a, prob_b, _, _ = _libsvm.fit(
         kernel, codes.astype(np.float64), svm_type=0, sample_weight=np.empty(0), class_weight=weights,
         kernel="precomputed", C=svm.C, nu=svm.nu, probability=False, degree=svm.degree, shrinking=svm.shrinking,
