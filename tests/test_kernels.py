@@ -4,6 +4,7 @@ search keeps plain RBF SVMs."""
 from __future__ import annotations
 
 import ctypes
+
 import numpy as np
 import pandas as pd
 from sklearn.datasets import make_classification
