@@ -28,7 +28,6 @@ from typing import NamedTuple
 import numpy as np
 import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.metrics import f1_score
 from sklearn.model_selection import train_test_split
 from sklearn.utils import check_consistent_length, column_or_1d
 from sklearn.utils.multiclass import check_classification_targets
@@ -37,6 +36,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from topicutils import fused_recurrent
+from topicutils.evaluate import macro_f1
 
 
 def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
@@ -260,7 +260,7 @@ def fit_together(estimators, datasets, progress: bool = False):
         improved = np.zeros(m, bool)
         for j, k in enumerate(running):
             n_val = int(val_lengths[k])
-            f1 = f1_score(val_y[k, :n_val].numpy(), logits[j, :n_val].argmax(1).numpy(), average="macro")
+            f1 = macro_f1(val_y[k, :n_val].numpy(), logits[j, :n_val].argmax(1).numpy())  # scikit-learn's, without its checks
             histories[k].append(dict(epoch=epoch + 1, train_loss=train_loss[k] / len(train_x[k]),
                                      val_loss=float(val_loss[j]), val_f1=f1))
             if val_loss[j] < best_loss[k] - 1e-6:
