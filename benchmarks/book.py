@@ -19,7 +19,9 @@ fingerprint, which are read back, not recomputed): the record is then as honest,
 timings are not those of a cold build, and the report says which cache it used.
 ``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.execute.lanes`);
 each chapter's seconds are then its own wall time, beside the other lane's, and
-``total_seconds`` is the wall time of them all.
+``total_seconds`` is the wall time of them all. ``cpu_busy`` is the share of the
+machine's CPU time (every core, every process) that was busy during the run: near 1, the
+run is bound by the cores' arithmetic, and no scheduling of its work can make it faster.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ RESULTS = HERE / "results"
 GLANCE = "00_reproduction"
 
 
+
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
                  cache: Path | None = None, jobs: int = 1) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``
@@ -50,7 +53,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import PROFILE_ENV, git_commit, read_spans, summarise
+    from topicutils.profiling import PROFILE_ENV, busy_share, cpu_ticks, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
@@ -67,6 +70,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         # the numbers every finished chapter recorded (topicutils.results): the run's record
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
+        report["cpu_busy"] = busy_share(ticks, cpu_ticks())  # how busy the cores were: what more lanes could use
         report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
         path.write_text(json.dumps(report, indent=2) + "\n")
@@ -82,7 +86,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
             print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
             save(spans)
 
-        began = time.perf_counter()
+        began, ticks = time.perf_counter(), cpu_ticks()
         execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs, done=done,
                           progress=False)
         report["complete"] = only is None  # every chapter that computes has run

@@ -6,7 +6,8 @@
 
 Records the wall time and exit code of the whole run and of its phases (set-up, data
 check, quick book, render, tests: the commands ``make`` echoes start them), with the
-commit, so the CI figures in the README come from a file. The clone's virtual
+commit, so the CI figures in the README come from a file, and how busy the machine's cores
+were in each phase (``cpu_busy``: the share of their time not idle). The clone's virtual
 environment is made from the project's own files, as on a fresh machine (packages come
 from pip's and uv's caches where they have them), and the compiled recurrence is built in
 a folder of its own.
@@ -38,7 +39,7 @@ def main() -> int:
     parser.add_argument("--keep-results", help="copy the numbers the quick book recorded (results/) to this folder")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import git_commit
+    from topicutils.profiling import busy_share, cpu_ticks, git_commit
 
     shared = (ROOT.parent / "shared").resolve()
     with tempfile.TemporaryDirectory() as scratch:
@@ -49,7 +50,7 @@ def main() -> int:
         # the compiled recurrence is built afresh too, as on a fresh machine (not found in ~/.cache)
         environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {
             "CI": "true", "TORCH_EXTENSIONS_DIR": str(parent / "torch_extensions")}
-        start, marks = time.perf_counter(), {"set-up": 0.0}
+        start, marks, ticks = time.perf_counter(), {"set-up": 0.0}, {"set-up": cpu_ticks()}
         process = subprocess.Popen(["bash", ".ci/run"], cwd=parent / "main", env=environment, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
         for line in process.stdout:
@@ -57,14 +58,17 @@ def main() -> int:
             for phase, command in PHASES:
                 if command in line and phase not in marks:
                     marks[phase] = round(time.perf_counter() - start, 1)
+                    ticks[phase] = cpu_ticks()
         code = process.wait()
+        ticks["end"] = cpu_ticks()
         seconds = round(time.perf_counter() - start, 1)
         if args.keep_results and (parent / "main" / "results").is_dir():
             shutil.copytree(parent / "main" / "results", args.keep_results, dirs_exist_ok=True)
     starts = sorted(marks.items(), key=lambda item: item[1]) + [("end", seconds)]
     phases = {phase: round(end - begin, 1) for (phase, begin), (_, end) in zip(starts, starts[1:])}
+    busy = {phase: busy_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
-                  cores=os.cpu_count(), machine=platform.machine())
+                  cpu_busy=busy, cores=os.cpu_count(), machine=platform.machine())
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "ci.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"CI {'passed' if code == 0 else 'FAILED'} in {seconds} s; written {HERE / 'results' / 'ci.json'}")

@@ -5,7 +5,8 @@ tests spread one by one but for those sharing a module fixture), and their slowe
 
 The speed issue's target for these is two minutes on 2 cores. The file names the commit,
 the wall time, pytest's summary line, the twenty slowest test phases and the seconds of
-each test file (every phase of its tests, summed: what the two workers share out).
+each test file (every phase of its tests, summed: what the two workers share out), and
+how busy the machine's cores were (``cpu_busy``: the share of their time not idle).
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 def main() -> int:
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import provenance
+    from topicutils.profiling import busy_share, cpu_ticks, provenance
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
                "-p", "no:cacheprovider", "--durations=0"]
-    start = time.perf_counter()
+    start, ticks = time.perf_counter(), cpu_ticks()
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    seconds = time.perf_counter() - start
+    seconds, busy = time.perf_counter() - start, busy_share(ticks, cpu_ticks())
     phases = [dict(seconds=float(m.group(1)), phase=m.group(2), test=m.group(3))
               for m in re.finditer(r"^([\d.]+)s (call|setup|teardown)\s+(\S+)$", run.stdout, re.MULTILINE)]
     by_file: dict[str, float] = {}
@@ -39,7 +40,8 @@ def main() -> int:
     by_file = {name: round(seconds, 1) for name, seconds in sorted(by_file.items(), key=lambda item: -item[1])}
     summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
     report = dict(**provenance(ROOT), command=" ".join(command[1:]), exit_code=run.returncode,
-                  seconds=round(seconds, 1), summary=summary, phase_seconds=round(sum(by_file.values()), 1),
+                  seconds=round(seconds, 1), cpu_busy=busy, summary=summary,
+                  phase_seconds=round(sum(by_file.values()), 1),
                   slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "tests.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -55,6 +55,23 @@ def provenance(root: str | os.PathLike) -> dict:
                 cores=os.cpu_count())
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """The machine's (busy, all) CPU time since boot, in clock ticks, summed over its cores
+    (Linux's ``/proc/stat``), or None where there is none."""
+    try:
+        ticks = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return sum(ticks) - ticks[3] - ticks[4], sum(ticks)  # all but idle and waiting for input/output
+
+
+def busy_share(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+    """The share of the machine's CPU time that was busy between two :func:`cpu_ticks`."""
+    if not before or not after or after[1] <= before[1]:
+        return None
+    return round((after[0] - before[0]) / (after[1] - before[1]), 3)
+
+
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
     """The spans logged to a profile file, one row each."""
     lines = Path(path).read_text().splitlines() if Path(path).is_file() else []
