@@ -8,6 +8,7 @@ import ctypes
 import numpy as np
 import pandas as pd
 from sklearn.datasets import make_classification
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
@@ -44,8 +45,9 @@ def test_the_search_keeps_plain_svms_of_the_chosen_setting():
 
 @pytest.mark.parametrize("n_classes", [2, 3])
 def test_libsvm_called_directly_predicts_as_svc_does(n_classes):
-    X, y = make_classification(260, 6, n_informative=4, n_classes=n_classes, weights=[0.6] + [0.4 / (n_classes - 1)] *
-                               (n_classes - 1), flip_y=0.1, random_state=n_classes)
+    weights = [0.6] + [0.4 / (n_classes - 1)] * (n_classes - 1)
+    X, y = make_classification(260, 6, n_informative=4, n_classes=n_classes, weights=weights, flip_y=0.1,
+                               random_state=n_classes)
     labels = np.array(["not appropriate", "appropriate", "needed"])[y]  # strings, as the tasks' classes are
     train, val = np.arange(180), np.arange(180, 260)
     squared = ((X[:, None, :] - X[None, train, :]) ** 2).sum(axis=-1)
@@ -64,6 +66,8 @@ def test_libsvm_called_directly_predicts_as_svc_does(n_classes):
         fit_predict_precomputed(SVC(), kernel[:3, :3], np.repeat(labels[0], 3), kernel[3:5, :3])
     with pytest.raises(ValueError, match="rows x 180 training rows"):
         fit_predict_precomputed(SVC(), kernel[train], labels[train], kernel[val, :10])
+    with pytest.warns(ConvergenceWarning, match="max_iter=2"):
+        fit_predict_precomputed(SVC(max_iter=2), kernel[train], labels[train], kernel[val])
     with pytest.raises(ValueError, match="broken ties"):
         fit_predict_precomputed(SVC(break_ties=True), kernel[train], labels[train], kernel[val])
 

@@ -22,10 +22,11 @@ holds its predictions equal to ``SVC``'s.
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
-from sklearn.base import clone
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics.pairwise import euclidean_distances
 from sklearn.svm import SVC, _libsvm
 from sklearn.utils import check_array, check_random_state
@@ -65,13 +66,15 @@ def fit_predict_precomputed(svm: SVC, kernel: np.ndarray, y, validation_kernel: 
                else compute_class_weight(svm.class_weight, classes=classes, y=np.asarray(y)))
     seed = check_random_state(svm.random_state).randint(np.iinfo("i").max)  # SVC.fit draws it (libsvm ignores it here)
     _libsvm.set_verbosity_wrap(svm.verbose)  # libsvm's own setting, for the process: SVC.fit sets it each time
-    support, vectors, n_support, dual, intercept, prob_a, prob_b, _, _ = _libsvm.fit(
+    support, vectors, n_support, dual, intercept, prob_a, prob_b, status, _ = _libsvm.fit(
         kernel, codes.astype(np.float64), svm_type=0, sample_weight=np.empty(0), class_weight=weights,
         kernel="precomputed", C=svm.C, nu=svm.nu, probability=False, degree=svm.degree, shrinking=svm.shrinking,
         tol=svm.tol, cache_size=svm.cache_size, coef0=svm.coef0, gamma=0.0, epsilon=svm.epsilon,
         max_iter=svm.max_iter, random_seed=seed)
     if not (np.isfinite(dual).all() and np.isfinite(intercept).all()):
         raise ValueError("the SVM's dual coefficients or intercepts are not finite: check the kernel's values")
+    if status == 1:  # as SVC.fit warns
+        warnings.warn(f"libsvm stopped at max_iter={svm.max_iter} before it converged", ConvergenceWarning, stacklevel=2)
     predicted = _libsvm.predict(validation_kernel, support, vectors, n_support, dual, intercept, prob_a, prob_b,
                                 svm_type=0, kernel="precomputed", degree=svm.degree, coef0=svm.coef0, gamma=0.0,
                                 cache_size=svm.cache_size)
