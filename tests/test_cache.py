@@ -13,7 +13,9 @@ def test_the_cache_key_covers_every_module_the_runner_computes_with():
     import subprocess
     import sys
 
-    loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments; "
+    # what it imports, and what its models import where they are made (the torch networks)
+    loaded = subprocess.run([sys.executable, "-c", "import sys, topicutils.experiments as x; "
+                             "[spec.make(0) for spec in x.MODELS.values()]; "
                              "print(' '.join(m.split('.')[1] for m in sys.modules if m.startswith('topicutils.')))"],
                             capture_output=True, text=True, check=True).stdout.split()
     # where (files, processes, a cluster) and how long, not what

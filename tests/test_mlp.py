@@ -12,6 +12,7 @@ from sklearn.datasets import make_classification
 from sklearn.exceptions import NotFittedError
 
 from topicutils import search as search_module
+from topicutils import stacked
 from topicutils.mlp import MLPStack, StackableMLPClassifier
 from topicutils.stacked import fit_together
 
@@ -85,13 +86,13 @@ def test_in_a_grid_search_each_fit_stops_on_its_folds_validation_rows(monkeypatc
     X = pd.DataFrame(X)
     y = np.where(np.arange(300) < 240, "a", y)  # imbalanced: the sampler duplicates rows
     seen = []
-    original = search_module.fit_together
+    original = stacked.fit_together  # what search.fit_stacked calls
 
     def spy(estimators, datasets, progress=False):
         seen.extend(datasets)
         return original(estimators, datasets, progress)
 
-    monkeypatch.setattr(search_module, "fit_together", spy)
+    monkeypatch.setattr(stacked, "fit_together", spy)
     pipe = Pipeline([("balance", RandomOverSampler(random_state=0)),
                      ("model", StackableMLPClassifier(max_epochs=3, random_state=0))])
     folds = StratifiedKFold(3, shuffle=True, random_state=0)

@@ -13,6 +13,7 @@ from sklearn.model_selection import GridSearchCV, StratifiedKFold, cross_validat
 
 from conftest import synthetic_sequences, synthetic_utterances
 from topicutils import search as search_module
+from topicutils import stacked
 from topicutils.experiments import Cell, ExperimentRunner, grid
 from topicutils.models import model
 from topicutils.preprocessing import SequenceScaler
@@ -85,7 +86,7 @@ def test_searches_fitted_together_come_out_as_fitted_alone():
 
 def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_once(monkeypatch):
     calls, stacks = [], []
-    original, original_stack = search_module.fit_searches, search_module.fit_together
+    original, original_stack = search_module.fit_searches, stacked.fit_together
 
     def spy(searches, data, **kwargs):
         calls.append(len(searches))
@@ -96,7 +97,7 @@ def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_on
         return original_stack(estimators, datasets, progress)
 
     monkeypatch.setattr("topicutils.experiments.fit_searches", spy)
-    monkeypatch.setattr("topicutils.search.fit_together", stack_spy)
+    monkeypatch.setattr("topicutils.stacked.fit_together", stack_spy)  # what search.fit_stacked calls
     cells = grid(["all"], ["GRU"], range(2), tasks=("step1",), features=("all", "acoustic"))
     widths = {"GRU": {"hidden_size": [4, 8], "max_epochs": [3], "batch_size": [32]}}
     together = _runner(use_cache=False, grids=widths).run(cells, progress=False)

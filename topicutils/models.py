@@ -23,8 +23,23 @@ from sklearn.svm import SVC
 from sklearn.tree import DecisionTreeClassifier
 
 from topicutils.baselines import SpeechPauseHeuristic, ThresholdHeuristic
-from topicutils.mlp import StackableMLPClassifier
-from topicutils.recurrent import RecurrentClassifier
+
+
+# The torch networks are imported where one is made, not with this module: a process that
+# runs the other models (a worker, a robot's moderator) starts without torch (seconds).
+def _mlp(seed: int):
+    from topicutils.mlp import StackableMLPClassifier
+
+    return StackableMLPClassifier(random_state=seed)
+
+
+def _recurrent(cell: str) -> Callable[[int], object]:
+    def make(seed: int):
+        from topicutils.recurrent import RecurrentClassifier
+
+        return RecurrentClassifier(cell=cell, random_state=seed)
+
+    return make
 
 
 @dataclass(frozen=True)
@@ -68,16 +83,16 @@ MODELS = {
     "MLP": ModelSpec(
         # scikit-learn's MLP network (ReLU, softmax, cross-entropy, Adam, L2 1e-4) in torch,
         # stopped early on each CV fold's validation rows as the paper says (topicutils.mlp)
-        "MLP", lambda seed: StackableMLPClassifier(random_state=seed),
+        "MLP", _mlp,
         grid={"hidden_layer_sizes": [(16,), (64,), (128,), (64, 32)], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_layer_sizes": [(32,)], "batch_size": [32]}, stacked=True),
     "LSTM": ModelSpec(
-        "LSTM", lambda seed: RecurrentClassifier(cell="lstm", random_state=seed),
+        "LSTM", _recurrent("lstm"),
         grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
         inputs="sequence", stacked=True),
     "GRU": ModelSpec(
-        "GRU", lambda seed: RecurrentClassifier(cell="gru", random_state=seed),
+        "GRU", _recurrent("gru"),
         grid={"hidden_size": [8, 16, 32], "batch_size": [8, 16, 32]},
         quick_grid={"hidden_size": [16], "batch_size": [32], "max_epochs": [30], "learning_rate": [3e-3]},
         inputs="sequence", stacked=True),

@@ -40,7 +40,6 @@ from topicutils.evaluate import macro_f1
 from topicutils.forests import fit_forests, shares_depths
 from topicutils.kernels import KernelFit, fit_svms, precomputable
 from topicutils.profiling import timed
-from topicutils.stacked import fit_together
 
 
 def _fit_steps(steps, X, y):
@@ -148,6 +147,15 @@ def _fold_model(fitted, data):
     return clone(fitted.svm).fit(*data) if isinstance(fitted, KernelFit) else fitted
 
 
+def fit_stacked(estimators, datasets, progress: bool = False):
+    """Fit torch networks of one kind and setting together, as one stacked network
+    (:func:`topicutils.stacked.fit_together`). torch is imported here, where a network is
+    trained, so that a process fitting other models starts without it."""
+    from topicutils.stacked import fit_together
+
+    return fit_together(estimators, datasets, progress)
+
+
 def fit_each(estimators, datasets, progress: bool = False):
     """Fit each estimator on the training part of its dataset, one after the other."""
     return [e.fit(X, y) for e, (X, y, _, _) in zip(estimators, datasets)]
@@ -160,7 +168,7 @@ def _trainings(jobs) -> list[tuple]:
         if hasattr(estimator, "_new_stack"):
             n_classes = len(np.unique(data[1]))  # members of a stack share their classes (not their inputs)
             settings = (repr(estimator.get_params()[p]) for p in estimator.stack_by)
-            key = (fit_together, type(estimator).__name__, estimator._stack_key(), *settings, n_classes)
+            key = (fit_stacked, type(estimator).__name__, estimator._stack_key(), *settings, n_classes)
         elif precomputable(estimator):
             others = {k: v for k, v in estimator.get_params().items() if k not in ("C", "gamma")}
             key = (fit_svms, id(data), repr(sorted(others.items())))
@@ -175,7 +183,7 @@ def _trainings(jobs) -> list[tuple]:
     def cost(function, members) -> float:
         first = jobs[members[0]][0]
         rows = sum(len(jobs[j][1][0]) for j in members)
-        if function is fit_together:  # batches per epoch, then width
+        if function is fit_stacked:  # batches per epoch, then width
             return rows / first.batch_size * (max(getattr(jobs[j][0], "hidden_size", 0) for j in members) + 8)
         if function is fit_forests:
             return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
