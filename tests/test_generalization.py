@@ -21,8 +21,14 @@ from topicutils.splits import SessionSplit
 from topicutils.tasks import APPROPRIATE_OR_NEEDED
 
 
+#: The forests of these tests: the quick grid's fifty trees, unlimited only (its depth 10,
+#: grown again, is what the study's checks need least).
+SMALL_FOREST = {"RF": {"n_estimators": [50], "max_depth": [None]}}
+
+
 def _runner(table, **settings) -> ExperimentRunner:
-    settings = dict(quick=True, n_select=1, cv=3, n_jobs=1, inner="session", keep_predictions=True) | settings
+    settings = dict(quick=True, n_select=1, cv=3, n_jobs=1, inner="session", keep_predictions=True,
+                    grids=SMALL_FOREST) | settings
     return ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), **settings)
 
 

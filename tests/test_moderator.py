@@ -208,10 +208,11 @@ def test_a_class_weighted_moderator_chooses_its_threshold_on_sessions_it_was_not
 
     monkeypatch.setattr(module.FoldGridSearchCV, "fit", spy)
     sessions = sorted(set(utterances["session"]) - {HELD_OUT})
-    strict = train_moderator(utterances, model="RF-cw", sessions=sessions, quick=True, cost_untimely=3.0, n_jobs=1)
+    # the class-weighted logistic regression: its probabilities, as a forest's, and fast to train
+    strict = train_moderator(utterances, model="LR", sessions=sessions, quick=True, cost_untimely=3.0, n_jobs=1)
     assert all(not train & val for train, val in seen["folds"]) and len(seen["folds"]) == 5
     assert "balance" not in strict.inference.named_steps and strict.metadata["balance_on"] is None
-    lenient = train_moderator(utterances, model="RF-cw", sessions=sessions, quick=True, cost_untimely=0.3, n_jobs=1)
+    lenient = train_moderator(utterances, model="LR", sessions=sessions, quick=True, cost_untimely=0.3, n_jobs=1)
     assert strict.threshold > 0.5 > lenient.threshold  # dearer untimely changes: a stricter threshold
     timeline = {name: replay(m, utterances[utterances["session"] == HELD_OUT]) for name, m in
                 (("strict", strict), ("lenient", lenient))}
