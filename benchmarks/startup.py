@@ -42,6 +42,7 @@ def import_seconds(module: str, repeat: int, env: dict) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--name", default="startup", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
     from topicutils.profiling import provenance
@@ -55,7 +56,7 @@ def main() -> int:
     report = dict(**provenance(ROOT), repeat=args.repeat, python=platform.python_version(),
                   import_seconds=seconds)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "startup.json").write_text(json.dumps(report, indent=2) + "\n")
+    (RESULTS / f"{args.name}.json").write_text(json.dumps(report, indent=2) + "\n")
     for module, pair in seconds.items():
         print(f"{module:24s} {pair['installed bytecode']:6.2f} s  (without bytecode {pair['without bytecode']:.2f} s)")
     return 0
