@@ -26,7 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-MODULES = ("pandas", "sklearn", "torch", "topicutils.extract", "topicutils.moderator", "topicutils.experiments")
+MODULES = ("pandas", "sklearn", "torch", "skops.io", "topicutils.extract", "topicutils.moderator", "topicutils.experiments")
 
 
 def import_seconds(module: str, repeat: int, env: dict) -> float:
