@@ -21,8 +21,8 @@ from topicutils.splits import SessionSplit
 from topicutils.tasks import APPROPRIATE_OR_NEEDED
 
 
-#: The forests of these tests: the quick grid's fifty trees, unlimited only (its depth 10,
-#: grown again, is what the study's checks need least).
+#: The forests of these tests: the quick grid's fifty trees without a depth limit only, not
+#: at depth 10 too, which grows most trees a second time (the checks read a forest's scores).
 SMALL_FOREST = {"RF": {"n_estimators": [50], "max_depth": [None]}}
 
 

@@ -1,5 +1,5 @@
-"""The RBF SVM's grid trained on precomputed kernels scores as libsvm's own fits, and the
-search keeps plain RBF SVMs."""
+"""The RBF SVM's grid trained on precomputed kernels scores as libsvm's own fits, the
+search keeps plain RBF SVMs, and libsvm called directly predicts as ``SVC`` does."""
 
 from __future__ import annotations
 
@@ -7,13 +7,12 @@ import ctypes
 
 import numpy as np
 import pandas as pd
+import pytest
 from sklearn.datasets import make_classification
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
-
-import pytest
 
 from topicutils.kernels import fit_predict_precomputed, fit_svms, precomputable
 from topicutils.search import FoldGridSearchCV

@@ -26,7 +26,8 @@ from topicutils.baselines import SpeechPauseHeuristic, ThresholdHeuristic
 
 
 # The torch networks are imported where one is made, not with this module: a process that
-# runs the other models (a worker, a robot's moderator) starts without torch (seconds).
+# runs the other models (a pool or Dask worker, the moderator's training) starts without
+# torch, seconds sooner (benchmarks/startup.py).
 def _mlp(seed: int):
     from topicutils.mlp import StackableMLPClassifier
 
