@@ -57,10 +57,12 @@ def test_a_tree_that_tried_a_split_at_the_limit_is_grown_again():
              if not same_tree_at_depth(tree, tree.get_depth())]
     assert tried  # as deep as the limit, but an impure node there was tried and left a leaf
     differs = 0
+    limited = {depth: RandomForestClassifier(n_estimators=60, max_depth=depth, random_state=1).fit(X, y)
+               for depth in {depth for _, depth in tried}}  # one forest per depth: tree i is its i-th
     for i, depth in tried:
-        limited = RandomForestClassifier(n_estimators=60, max_depth=depth, random_state=1).fit(X, y).estimators_[i]
-        differs += limited.tree_.node_count != deep.estimators_[i].tree_.node_count or not np.array_equal(
-            limited.tree_.threshold, deep.estimators_[i].tree_.threshold)
+        tree = limited[depth].estimators_[i]
+        differs += tree.tree_.node_count != deep.estimators_[i].tree_.node_count or not np.array_equal(
+            tree.tree_.threshold, deep.estimators_[i].tree_.threshold)
     assert differs  # keeping such a tree would have been wrong
 
 
