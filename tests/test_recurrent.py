@@ -7,6 +7,7 @@ import pytest
 import torch
 from conftest import require_compiled
 from sklearn.base import clone
+from sklearn.utils import check_array
 
 from topicutils.preprocessing import SequenceScaler
 from topicutils.recurrent import GATES, RecurrentClassifier, RecurrentStack, VariationalRecurrent, to_tensor
@@ -33,6 +34,14 @@ def test_wide_table_round_trips_to_a_tensor():
     np.testing.assert_allclose(to_tensor(shuffled, 17).numpy(), values.astype(np.float32))
     with pytest.raises(ValueError, match="17 steps"):
         to_tensor(values[:, :10], 17)
+    np.testing.assert_array_equal(to_tensor(wide, 17).numpy().reshape(len(wide), -1),  # check_array's values
+                                  check_array(wide[wide.columns], dtype=np.float32))
+    gap = wide.copy()
+    gap.iloc[2, 4] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or infinite values in 1 columns, e.g. \['b@01'\]"):
+        to_tensor(gap, 17)
+    with pytest.raises(ValueError, match="could not convert"):  # not numbers: check_array says what
+        to_tensor(wide.astype(object).assign(**{"a@00": "x"}), 17)
 
 
 def test_output_shape_and_both_cells():

@@ -41,7 +41,17 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
         columns = [c for c in X.columns if "@" in c]
         signals = list(dict.fromkeys(c.split("@")[0] for c in columns))
         ordered = [sequence_column(s, t) for t in range(n_steps) for s in signals]
-        values = check_array(X[ordered], dtype=np.float32).reshape(len(X), n_steps, len(signals))
+        frame = X[ordered]
+        # numbers (every member of a stack converts its rows): check_array's values, without its per-column checks
+        if len(frame) and ordered and all(dtype.kind in "fiu" for dtype in frame.dtypes.unique()):  # else its errors
+            values = frame.to_numpy(dtype=np.float32)
+            if not np.isfinite(values).all():
+                bad = list(frame.columns[~np.isfinite(values).all(axis=0)])
+                raise ValueError(f"the sequences hold NaN or infinite values in {len(bad)} columns, e.g. {bad[:3]}: "
+                                 "impute them first (as the pipeline's scaling step does)")
+        else:
+            values = check_array(frame, dtype=np.float32)
+        values = values.reshape(len(X), n_steps, len(signals))
     else:
         values = check_array(X, dtype=np.float32, allow_nd=True, ensure_2d=False)  # NaN, inf, sparse, empty
     if values.ndim != 3 or values.shape[1] != n_steps:
