@@ -42,7 +42,6 @@ RESULTS = HERE / "results"
 GLANCE = "00_reproduction"
 
 
-
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
                  cache: Path | None = None, jobs: int = 1) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``

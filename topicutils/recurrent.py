@@ -42,8 +42,9 @@ def to_tensor(X, n_steps: int) -> torch.Tensor:
         signals = list(dict.fromkeys(c.split("@")[0] for c in columns))
         ordered = [sequence_column(s, t) for t in range(n_steps) for s in signals]
         frame = X[ordered]
-        # numbers (every member of a stack converts its rows): check_array's values, without its per-column checks
-        if len(frame) and ordered and all(dtype.kind in "fiu" for dtype in frame.dtypes.unique()):  # else its errors
+        # every member of a stack converts its rows: a non-empty table of numbers gets check_array's
+        # values without its per-column checks; any other table gets check_array and its errors
+        if len(frame) and ordered and all(dtype.kind in "fiu" for dtype in frame.dtypes.unique()):
             values = frame.to_numpy(dtype=np.float32)
             if not np.isfinite(values).all():
                 bad = list(frame.columns[~np.isfinite(values).all(axis=0)])
