@@ -1,11 +1,15 @@
 """Time the grids of the random forest and the RBF SVM two ways, on the book's data, and
-check that both give the same models:
+compare the models both give:
 
 - RF: every depth fitted on its own at the grid's largest ``n_estimators`` (as before),
   against one fit at the deepest setting with the other depths cut from it
-  (``topicutils.forests.fit_forests``, what the book runs);
+  (``topicutils.forests.fit_forests``, what the book runs). The cut forests are forests of
+  their depth, not scikit-learn's fits of it: the report gives each depth's macro F1 on
+  the fold's validation rows both ways, and how many of the unlimited forest's trees are,
+  cut, scikit-learn's trees of that depth;
 - SVM: every setting fitted by libsvm on its own (as before), against fits on kernels
-  computed once per ``gamma`` (``topicutils.kernels.fit_svms``, what the book runs).
+  computed once per ``gamma`` (``topicutils.kernels.fit_svms``, what the book runs): the
+  same models (``same``).
 
     python benchmarks/grids.py            # writes benchmarks/results/grids.json
 
@@ -56,6 +60,7 @@ def _median_seconds(call, repeats: int):
 def main() -> None:
     from sklearn.base import clone
 
+    from topicutils.evaluate import macro_f1
     from topicutils.experiments import paper_runner
     from topicutils.forests import fit_forests, same_tree_at_depth
     from topicutils.kernels import fit_svms
@@ -78,18 +83,22 @@ def main() -> None:
                                                                       args.repeats)[0], 3)
             if name == "RF":
                 seconds, ours = _median_seconds(lambda: fit_forests(estimators, [data]), args.repeats)
-                same = all(np.array_equal(a.predict_proba(data[2]), o.predict_proba(data[2])) for a, o in zip(alone, ours))
                 deepest = next(f for f in alone if f.max_depth is None)
-                extra = dict(kept_of_unlimited={str(f.max_depth): int(sum(same_tree_at_depth(t, f.max_depth)
-                                                                           for t in deepest.estimators_))
-                                                for f in alone if f.max_depth is not None})
+                same = None  # cut forests are not scikit-learn's fits: their scores are compared instead
+                extra = dict(
+                    validation_f1={str(a.max_depth): {"alone": round(macro_f1(data[3], a.predict(data[2])), 4),
+                                                      "cut": round(macro_f1(data[3], o.predict(data[2])), 4)}
+                                   for a, o in zip(alone, ours)},
+                    kept_of_unlimited={str(f.max_depth): int(sum(same_tree_at_depth(t, f.max_depth)
+                                                                 for t in deepest.estimators_))
+                                       for f in alone if f.max_depth is not None})
             else:
                 seconds, ours = _median_seconds(lambda: fit_svms(estimators, [data]), args.repeats)
                 same = all(np.array_equal(a.predict(data[2]), o.validation_predictions) for a, o in zip(alone, ours))
                 extra = {}
             report[name].append(dict(task=task_name, rows=int(len(data[1])), settings=len(estimators), same=same,
                                      seconds={"each setting alone": alone_seconds, "together": seconds}, **extra))
-            print(name, task_name, report[name][-1]["seconds"], "same" if same else "DIFFERENT")
+            print(name, task_name, report[name][-1]["seconds"], extra.get("validation_f1", "same" if same else "DIFFERENT"))
     report = dict(**provenance(PROJECT_ROOT), repeats=args.repeats, **report)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "grids.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -118,7 +118,9 @@ def test_classic_models_come_out_as_gridsearchcv_and_a_refit_give_them(name):
     X, y = X.iloc[view.train], y.iloc[view.train].astype(str)
     pipe = runner.pipeline(model(name), columns, runner.balance_feature(cell, "three_class"), view.seed)
     grid = {"DT": {"model__max_depth": [2, 5, None], "model__min_samples_split": [2, 20]},
-            "RF": {"model__n_estimators": [5, 20, 10], "model__max_depth": [3, None]},
+            # one depth: forests at others are cut from the unlimited ones, forests of their setting
+            # but not scikit-learn's fits of it (tests/test_forests.py)
+            "RF": {"model__n_estimators": [5, 20, 10], "model__max_depth": [None]},
             "SVM": {"model__C": [0.1, 10]}}[name]
     folds = StratifiedKFold(3, shuffle=True, random_state=view.seed)
     ours = FoldGridSearchCV(pipe, grid, cv=folds, n_jobs=2).fit(X, y)

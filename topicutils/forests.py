@@ -1,23 +1,25 @@
 """Random forests of a grid's ``n_estimators`` and ``max_depth`` settings from one fit.
 
 The paper's forest grid crosses the number of trees with the depth limit (Hadjiantonis et
-al., 2024, Sec. IV-B). Two facts let one fit serve every cell of that grid, each forest
-the very one scikit-learn would fit for its setting:
+al., 2024, Sec. IV-B). One fit, at the grid's largest forest without a depth limit, serves
+every cell of that grid:
 
 - a forest of k trees is the first k trees of a larger forest with the same seed:
   scikit-learn draws the trees' seeds in sequence, which is also what makes ``warm_start``
-  equivalent to fitting at once (:func:`forest_prefix`);
-- tree i of a forest limited to depth d has the seed and bootstrap rows of tree i of the
-  deeper forest. It is that tree whenever no node at depth d or below was split, or tried
-  for a split, in the deeper one. A node is tried unless it is pure or too small to split;
-  a try draws from the tree's random state and so changes every node built after it
-  (:func:`same_tree_at_depth`). In the book's data most trees stop before the grid's
-  depth 20, so the forest at depth 20 keeps most of the unlimited forest's trees.
-  The other trees are grown again, each with its own seed and rows.
+  equivalent to fitting at once (:func:`forest_prefix`); this is exact;
+- a forest limited to depth d is the unlimited forest with every tree cut at depth d
+  (:func:`cut_tree`): each node above d holds the split a depth-limited tree would choose
+  for its rows, and each node at d becomes a leaf of its rows' classes.
 
-Growing one tree of a forest again uses scikit-learn's private ``_parallel_build_trees``,
-the function its forests grow each tree with; scikit-learn is pinned, and
-``tests/test_forests.py`` holds the forests equal to plain fits, tree for tree.
+A cut tree is a tree of its setting, drawn from the same distribution as scikit-learn's fit
+of it, but not the very tree that fit gives: the builder draws its candidate features from
+one random stream, node by node, depth first, so the nodes below d that the unlimited tree
+split change the draws of every node built after them. Where no node at d or below was
+split or tried (:func:`same_tree_at_depth`), the cut tree is scikit-learn's, node for node.
+Cutting costs nothing next to growing the trees again, which took most of the forests'
+grid time (``benchmarks/grids.py``); the forests' scores move within their spread over
+seeds. ``tests/test_forests.py`` holds cut trees equal to scikit-learn's wherever the
+builder's draws cannot matter.
 """
 
 from __future__ import annotations
@@ -28,10 +30,10 @@ from numbers import Integral
 import numpy as np
 from sklearn.base import clone
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.ensemble._forest import _parallel_build_trees
-from sklearn.utils import check_array
+from sklearn.tree._tree import Tree
 
 _EPSILON = np.finfo("double").eps  # the tree builder's threshold for a pure node
+_LEAF, _UNDEFINED = -1, -2  # scikit-learn's marks of a leaf's children, feature and threshold
 
 
 def forest_prefix(forest: RandomForestClassifier, n_trees: int) -> RandomForestClassifier:
@@ -49,10 +51,10 @@ def _depth(max_depth) -> float:
 
 def shares_depths(forest: RandomForestClassifier) -> bool:
     """Whether forests of this one's settings at other depths can be cut from it: its
-    builder's stopping rules are the depth-first ones :func:`same_tree_at_depth` reads."""
-    return (forest.max_leaf_nodes is None and forest.min_weight_fraction_leaf == 0
-            and isinstance(forest.min_samples_split, Integral) and isinstance(forest.min_samples_leaf, Integral)
-            and getattr(forest, "monotonic_cst", None) is None)
+    trees are grown depth first (no ``max_leaf_nodes``), node by node by rules that do not
+    depend on the depth limit (no monotonic constraints, which bound a node by its
+    ancestors' values)."""
+    return forest.max_leaf_nodes is None and getattr(forest, "monotonic_cst", None) is None
 
 
 def _node_depths(tree) -> np.ndarray:
@@ -60,17 +62,19 @@ def _node_depths(tree) -> np.ndarray:
     left, right = tree.children_left, tree.children_right
     depths = np.zeros(tree.node_count, dtype=int)
     for node in range(tree.node_count):
-        if left[node] != -1:
+        if left[node] != _LEAF:
             depths[left[node]] = depths[right[node]] = depths[node] + 1
     return depths
 
 
 def same_tree_at_depth(tree, max_depth: int) -> bool:
     """Whether a fitted tree is, node for node, what its settings, seed and rows give when
-    limited to ``max_depth``: no node at that depth or below was split or tried."""
+    limited to ``max_depth``: no node at that depth or below was split or tried (a node
+    is tried unless it is pure or too small to split)."""
     if tree.get_depth() < max_depth:
         return True
-    if tree.get_depth() > max_depth:
+    if tree.get_depth() > max_depth or not isinstance(tree.min_samples_split, Integral) \
+            or not isinstance(tree.min_samples_leaf, Integral):
         return False
     nodes = _node_depths(tree.tree_) == max_depth  # all leaves: nothing is deeper
     too_small = tree.tree_.n_node_samples[nodes] < max(tree.min_samples_split, 2 * tree.min_samples_leaf)
@@ -78,32 +82,41 @@ def same_tree_at_depth(tree, max_depth: int) -> bool:
     return bool(np.all(too_small | pure))
 
 
-def forest_at_depth(forest: RandomForestClassifier, max_depth, X, y, n_trees: int | None = None
-                    ) -> RandomForestClassifier:
-    """The forest of ``forest``'s settings limited to ``max_depth``, from ``forest`` fitted
-    deeper on the rows ``X``, ``y``: its trees where they are the same, the others grown
-    again. ``n_trees``: only the first so many (default: all)."""
+def cut_tree(tree, max_depth):
+    """A fitted decision tree cut at ``max_depth``: its nodes down to that depth, those at
+    it made leaves (of their rows' classes, as the tree stored them), the rest dropped."""
+    cut = copy.copy(tree)
+    cut.max_depth = max_depth
+    if max_depth is None or tree.get_depth() <= max_depth:
+        return cut  # the same fitted nodes, under its setting
+    depths = _node_depths(tree.tree_)
+    keep = depths <= max_depth
+    state = tree.tree_.__getstate__()
+    nodes, values = state["nodes"][keep], state["values"][keep]  # copies, in the same (depth-first) order
+    position = np.cumsum(keep) - 1  # a kept node's index among the kept ones
+    leaves = depths[keep] == max_depth
+    for side in ("left_child", "right_child"):
+        nodes[side] = np.where(leaves | (nodes[side] == _LEAF), _LEAF, position[np.maximum(nodes[side], 0)])
+    nodes["feature"][leaves] = _UNDEFINED
+    nodes["threshold"][leaves] = _UNDEFINED
+    nodes["missing_go_to_left"][leaves] = 0
+    cut.tree_ = Tree(tree.n_features_in_, np.atleast_1d(tree.n_classes_).astype(np.intp), tree.n_outputs_)
+    cut.tree_.__setstate__(dict(state, max_depth=max_depth, node_count=int(keep.sum()),
+                                nodes=np.ascontiguousarray(nodes), values=np.ascontiguousarray(values)))
+    return cut
+
+
+def forest_at_depth(forest: RandomForestClassifier, max_depth, n_trees: int | None = None) -> RandomForestClassifier:
+    """The forest of ``forest``'s settings limited to ``max_depth``, its trees cut from
+    those of ``forest``, fitted deeper (:func:`cut_tree`). ``n_trees``: only the first so
+    many (default: all)."""
     if _depth(max_depth) > _depth(forest.max_depth) or not shares_depths(forest):
         raise ValueError(f"a forest at max_depth={max_depth} cannot be cut from one fitted at "
                          f"max_depth={forest.max_depth} with these settings; fit it instead")
     part = forest_prefix(forest, len(forest.estimators_) if n_trees is None else n_trees)
     part.max_depth = max_depth
-    if max_depth == forest.max_depth:
-        return part
-    X = check_array(X, dtype=np.float32, ensure_all_finite=True)  # as the forest's fit gives its trees
-    y = np.unique(np.asarray(y), return_inverse=True)[1].astype(np.float64).reshape(-1, 1)
-    trees = []
-    for i, tree in enumerate(part.estimators_):
-        if same_tree_at_depth(tree, max_depth):
-            tree = copy.copy(tree)  # the same fitted nodes, under its setting
-            tree.max_depth = max_depth
-        else:
-            tree = _parallel_build_trees(clone(tree).set_params(max_depth=max_depth), forest.bootstrap, X, y,
-                                         forest._sample_weight, i, len(part.estimators_),
-                                         class_weight=forest.class_weight,
-                                         n_samples_bootstrap=forest._n_samples_bootstrap)
-        trees.append(tree)
-    part.estimators_ = trees
+    if max_depth != forest.max_depth:
+        part.estimators_ = [cut_tree(tree, max_depth) for tree in part.estimators_]
     return part
 
 
@@ -111,16 +124,10 @@ def fit_forests(estimators, datasets, progress: bool = False):
     """Fit random forests that differ only in ``n_estimators`` and ``max_depth`` (and share
     their data): the deepest and largest once, the others cut from it."""
     X, y = datasets[0][:2]
-    depths = {e.max_depth for e in estimators}
-    if len(depths) > 1 and np.isnan(np.asarray(X, dtype=float)).any():  # trees grow otherwise with missing values
-        groups = [[e for e in estimators if e.max_depth == depth] for depth in depths]
-    else:
-        groups = [estimators]
+    deepest = clone(max(estimators, key=lambda e: _depth(e.max_depth)))
+    deepest.set_params(n_estimators=max(e.n_estimators for e in estimators)).fit(X, y)
     forests = {}
-    for group in groups:
-        deepest = clone(max(group, key=lambda e: _depth(e.max_depth)))
-        deepest.set_params(n_estimators=max(e.n_estimators for e in group)).fit(X, y)
-        for depth in {e.max_depth for e in group}:
-            n_trees = max(e.n_estimators for e in group if e.max_depth == depth)
-            forests[depth] = forest_at_depth(deepest, depth, X, y, n_trees)
+    for depth in {e.max_depth for e in estimators}:
+        n_trees = max(e.n_estimators for e in estimators if e.max_depth == depth)
+        forests[depth] = forest_at_depth(deepest, depth, n_trees)
     return [forest_prefix(forests[e.max_depth], e.n_estimators) for e in estimators]

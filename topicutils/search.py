@@ -16,14 +16,14 @@ fold models. The fits themselves are trained as cheaply as each kind of model al
   (:func:`topicutils.stacked.fit_together`), each stopped early on its validation fold;
 - random forests once per fold and setting of the other parameters, at the grid's largest
   ``n_estimators`` and ``max_depth``, the other forests cut from that one
-  (:mod:`topicutils.forests`: the same trees, where they are the same, and the others
-  grown again);
+  (:mod:`topicutils.forests`: the first k trees, and every tree cut at a depth);
 - RBF SVMs once per fold and ``gamma`` on a precomputed kernel, the chosen setting's fold
   models fitted plainly (:mod:`topicutils.kernels`);
 - anything else one fit at a time, the fits of one fold together.
 
 The chosen setting and the fold models are those ``GridSearchCV`` followed by a refit on
-the same folds would give (``tests/test_search.py`` checks it).
+the same folds would give (``tests/test_search.py`` checks it), but for the forests limited
+in depth: they are forests of their setting, not the very ones scikit-learn fits for it.
 """
 
 from __future__ import annotations
