@@ -36,15 +36,20 @@ $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip "$(UV)"
 	# torch first, pinned, on its own and by pip, which takes the CPU build where one lies on
-	# disk: an open range would pull a multi-GB CUDA build (uv then finds the pin met)
-	$(BIN)/python -m pip install --quiet "$$(grep -E '^torch==' requirements.txt)"
+	# disk: an open range would pull a multi-GB CUDA build (uv then finds the pin met); with
+	# ninja, and its dependencies at our pins, all that the compiled recurrence's build needs
+	$(BIN)/python -m pip install --quiet -c requirements.txt "$$(grep -E '^torch==' requirements.txt)" \
+	    "$$(grep -E '^ninja==' requirements.txt)"
+	# the compiled LSTM/GRU recurrence (g++, on one core) is built while uv
+	# installs the rest, then loaded once more, which builds it now if that first try could not.
 	# --compile-bytecode: uv writes no .pyc by default, and where PYTHONDONTWRITEBYTECODE is set
 	# (as on this project's machines) no import writes one either, so every kernel, worker and test
 	# process would compile scikit-learn, SciPy and pandas from source again, seconds each
+	$(BIN)/python -m topicutils.fused_recurrent > $(VENV)/recurrence-build.log 2>&1 & build=$$!; \
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python \
-	    -r requirements.txt
-	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .
-	# the compiled LSTM/GRU recurrence, built once here rather than by racing workers
+	    -r requirements.txt && \
+	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .; \
+	installed=$$?; wait $$build; exit $$installed
 	$(BIN)/python -m topicutils.fused_recurrent
 	touch $@
 

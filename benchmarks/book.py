@@ -22,6 +22,8 @@ each chapter's seconds are then its own wall time, beside the other lane's, and
 ``total_seconds`` is the wall time of them all. ``cpu_busy`` is the share of the
 machine's CPU time (every core, every process) that was busy during the run: near 1, the
 run is bound by the cores' arithmetic, and no scheduling of its work can make it faster.
+``cpu_timeline`` gives the same share per 10 s of the run (seconds since the start, share):
+where and when a core was left idle.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import PROFILE_ENV, busy_share, cpu_ticks, git_commit, read_spans, summarise
+    from topicutils.profiling import PROFILE_ENV, BusyTimeline, busy_share, cpu_ticks, git_commit, read_spans, summarise
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
@@ -70,6 +72,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
         report["cpu_busy"] = busy_share(ticks, cpu_ticks())  # how busy the cores were: what more lanes could use
+        report["cpu_timeline"] = list(timeline.samples)  # and when they were not
         report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
         path.write_text(json.dumps(report, indent=2) + "\n")
@@ -85,22 +88,24 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
             print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
             save(spans)
 
+        timeline = BusyTimeline(every=10.0)
         began, ticks = time.perf_counter(), cpu_ticks()
-        execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs, done=done,
-                          progress=False)
-        report["complete"] = only is None  # every chapter that computes has run
-        for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
-            save(spans)
-            start = time.perf_counter()
-            execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters | {"RECORD": str(path)})
-            done(source, time.perf_counter() - start)
-        if render:
-            start = time.perf_counter()
-            subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
-                            "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
-            report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
+        with timeline:
+            execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs, done=done,
+                              progress=False)
+            report["complete"] = only is None  # every chapter that computes has run
+            for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
+                save(spans)
+                start = time.perf_counter()
+                execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters | {"RECORD": str(path)})
+                done(source, time.perf_counter() - start)
+            if render:
+                start = time.perf_counter()
+                subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
+                                "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
+                report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
         report["complete"] = only is None
-        save(spans)
+        save(spans)  # with the timeline's last interval
     return report
 
 

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
-from topicutils.profiling import PROFILE_ENV, read_spans, summarise, timed
+import os
+import time
+
+import pytest
+
+from topicutils.profiling import PROFILE_ENV, BusyTimeline, cpu_ticks, read_spans, summarise, timed
 
 
 def test_spans_are_logged_to_the_file_the_environment_names(tmp_path, monkeypatch):
@@ -27,3 +32,17 @@ def test_spans_are_logged_to_the_file_the_environment_names(tmp_path, monkeypatc
 
 def test_a_missing_log_is_an_empty_profile(tmp_path):
     assert summarise(read_spans(tmp_path / "none.jsonl")).empty
+
+
+def test_the_busy_timeline_samples_every_interval_and_sees_a_busy_core():
+    if cpu_ticks() is None:
+        pytest.skip("no /proc/stat here: the timeline stays empty")
+    with BusyTimeline(every=0.1) as timeline:
+        end = time.perf_counter() + 0.55
+        while time.perf_counter() < end:  # one core kept busy the whole time
+            pass
+    times = [t for t, _ in timeline.samples]
+    assert len(times) >= 5 and times[-1] >= 0.55
+    whole = times[:-1]  # the last interval ends early, when the timeline is left
+    assert all(0.09 <= b - a <= 0.3 for a, b in zip(whole, whole[1:]))  # one sample per interval, in order
+    assert min(share for _, share in timeline.samples[:-1]) >= 0.8 / os.cpu_count()  # that core, at least

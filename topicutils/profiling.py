@@ -13,6 +13,7 @@ import json
 import os
 import platform
 import subprocess
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -70,6 +71,39 @@ def busy_share(before: tuple[int, int] | None, after: tuple[int, int] | None) ->
     if not before or not after or after[1] <= before[1]:
         return None
     return round((after[0] - before[0]) / (after[1] - before[1]), 3)
+
+
+class BusyTimeline:
+    """How busy the machine's cores were over a run, interval by interval: while entered, a
+    thread reads :func:`cpu_ticks` every ``every`` seconds. ``samples`` lists
+    ``[seconds since entering, busy share of the interval that ended then]``: where a run
+    leaves a core idle, and when (empty where :func:`cpu_ticks` has nothing)."""
+
+    def __init__(self, every: float = 10.0):
+        self.every, self.samples = every, []
+        self._stop = threading.Event()
+
+    def _sample(self, began: float, before):
+        now = cpu_ticks()
+        share = busy_share(before, now)
+        if share is not None:
+            self.samples.append([round(time.perf_counter() - began, 1), share])
+        return now
+
+    def _run(self, began: float) -> None:
+        before = cpu_ticks()
+        while not self._stop.wait(self.every):
+            before = self._sample(began, before)
+        self._sample(began, before)  # the last, shorter interval
+
+    def __enter__(self) -> BusyTimeline:
+        self._thread = threading.Thread(target=self._run, args=(time.perf_counter(),), daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
 
 
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
