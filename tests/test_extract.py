@@ -152,11 +152,11 @@ def test_a_recording_goes_straight_to_a_moderators_decision(recording, real_data
     synthetic.synthetic_session(tmp_path / "recordings" / "lab-02", n_utterances=6)
     saved = robot.save(tmp_path / "robot.skops")
     assert cli.main(["extract", str(tmp_path / "recordings" / "lab-02"), "--out", str(tmp_path / "lab-data")]) == 0
-    replayed = subprocess.run([sys.executable, "-m", "topicutils", "replay", "lab-02", "--data", str(tmp_path / "lab-data"),
-                               "--model", str(saved)], capture_output=True, text=True)  # the command's own start-up
-    assert replayed.returncode == 0, replayed.stderr
-    assert json.loads(replayed.stdout.split("model: ")[1].splitlines()[0])["utterances"] == 6
-    # the errors, in this process
+    capsys.readouterr()
+    # in this process: the command's own start-up is test_moderator.py's (python -m topicutils decide)
+    assert cli.main(["replay", "lab-02", "--data", str(tmp_path / "lab-data"), "--model", str(saved)]) == 0
+    assert json.loads(capsys.readouterr().out.split("model: ")[1].splitlines()[0])["utterances"] == 6
+    # the errors
     assert cli.main(["replay", "lab-03", "--data", str(tmp_path / "lab-data"), "--model", str(saved)]) == 2
     missing = capsys.readouterr().err
     assert "lab-03" in missing and "lab-data" in missing
