@@ -8,7 +8,7 @@ page (``00_reproduction``) is left out, as it records the run's own date and com
 table row with a ``mean`` and a ``std`` (a score over seeds and fold models) is matched to
 the other run's row with the same keys, and the rows that moved are summarised per
 chapter, table and model: how many, the largest shift of the mean, and the largest and
-median shift in units of the first run's ``std``. Writes
+median shift in units of the first run's ``std`` (none where a row has one score only). Writes
 ``benchmarks/results/compare-<first>-<second>.json`` (or ``--name``), with both commits.
 """
 
@@ -68,16 +68,19 @@ def compare(first: dict, second: dict) -> dict:
                 if other is None or _same(row["mean"], other["mean"]):
                     continue
                 shift = other["mean"] - row["mean"]
+                std = row["std"]  # NaN for a single score: no spread to measure the shift against
                 moved.append(dict(chapter=chapter, table=table, model=dict(key).get("model", ""), shift=shift,
-                                  spread=abs(shift) / row["std"] if row["std"] else math.inf))
+                                  spread=None if std is None or math.isnan(std) else abs(shift) / std if std else math.inf))
     summary = defaultdict(list)
     for item in moved:
         summary[(item["chapter"], item["table"], item["model"])].append(item)
+    def in_std(items, statistic):
+        spreads = [i["spread"] for i in items if i["spread"] is not None]
+        return round(float(statistic(spreads)), 2) if spreads else None
+
     return dict(first=first["commit"], second=second["commit"], chapters=chapters, moved=[
-        dict(chapter=c, table=t, model=m, rows=len(items),
-             largest_shift=round(max(abs(i["shift"]) for i in items), 4),
-             largest_in_std=round(max(i["spread"] for i in items), 2),
-             median_in_std=round(float(np.median([i["spread"] for i in items])), 2))
+        dict(chapter=c, table=t, model=m, rows=len(items), largest_shift=round(max(abs(i["shift"]) for i in items), 4),
+             largest_in_std=in_std(items, max), median_in_std=in_std(items, np.median))
         for (c, t, m), items in sorted(summary.items())])
 
 
