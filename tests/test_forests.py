@@ -103,12 +103,15 @@ def test_a_tree_that_no_cut_can_change_is_scikit_learns_at_the_depth():
 def test_one_fit_gives_every_forest_of_a_grid():
     X, y = _rows()
     grid = [RandomForestClassifier(n_estimators=n, max_depth=d, random_state=2) for n in (10, 30) for d in (4, 12, None)]
-    forests = fit_forests(grid, [(X, y, None, None)])
-    unlimited = RandomForestClassifier(n_estimators=30, random_state=2).fit(X, y)
-    for forest, setting in zip(forests, grid):
-        assert forest.get_params() == setting.get_params() and len(forest.estimators_) == setting.n_estimators
-        for mine, uncut in zip(forest.estimators_, unlimited.estimators_):
-            _assert_same_tree(mine, cut_tree(uncut, setting.max_depth))
+    missing = X.copy()
+    missing[::7, 2] = np.nan  # trees that send missing values one way at each node: cut as well
+    for rows in (X, missing):
+        forests = fit_forests(grid, [(rows, y, None, None)])
+        unlimited = RandomForestClassifier(n_estimators=30, random_state=2).fit(rows, y)
+        for forest, setting in zip(forests, grid):
+            assert forest.get_params() == setting.get_params() and len(forest.estimators_) == setting.n_estimators
+            for mine, uncut in zip(forest.estimators_, unlimited.estimators_):
+                _assert_same_tree(mine, cut_tree(uncut, setting.max_depth))
     with pytest.raises(ValueError, match="cannot be cut"):
         forest_at_depth(RandomForestClassifier(n_estimators=3, max_depth=4).fit(X, y), None)
     with pytest.raises(ValueError, match="cannot be cut"):
