@@ -18,8 +18,10 @@ split change the draws of every node built after them. Where no node at d or bel
 split or tried (:func:`same_tree_at_depth`), the cut tree is scikit-learn's, node for node.
 Cutting costs nothing next to growing the trees again, which took most of the forests'
 grid time (``benchmarks/grids.py``); the forests' scores move within their spread over
-seeds. ``tests/test_forests.py`` holds cut trees equal to scikit-learn's wherever the
-builder's draws cannot matter.
+seeds (``benchmarks/compare.py``, the full protocol's records before and after).
+``tests/test_forests.py`` holds cut trees equal to scikit-learn's wherever the builder's
+draws cannot matter. A cut tree is written through the state of scikit-learn's ``Tree``,
+as pickling writes it; scikit-learn is pinned.
 """
 
 from __future__ import annotations
