@@ -21,14 +21,8 @@ from topicutils.splits import SessionSplit
 from topicutils.tasks import APPROPRIATE_OR_NEEDED
 
 
-#: The forests of these tests: the quick grid's fifty trees without a depth limit only, not
-#: at depth 10 too, which grows most trees a second time (the checks read a forest's scores).
-SMALL_FOREST = {"RF": {"n_estimators": [50], "max_depth": [None]}}
-
-
 def _runner(table, **settings) -> ExperimentRunner:
-    settings = dict(quick=True, n_select=1, cv=3, n_jobs=1, inner="session", keep_predictions=True,
-                    grids=SMALL_FOREST) | settings
+    settings = dict(quick=True, n_select=1, cv=3, n_jobs=1, inner="session", keep_predictions=True) | settings
     return ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), **settings)
 
 
