@@ -384,11 +384,14 @@ std::vector<at::Tensor> train_step(const at::Tensor& all_x, const at::Tensor& in
   const bool pick = members.numel() > 0;
   const auto take = [&](const at::Tensor& p) { return pick ? p.index({members}) : p; };
   // forward, as RecurrentStack._logits (one hidden size: no padded units to mask)
-  auto x = all_x.index({index});
-  if (input_mask.numel() > 0) x = x * input_mask.unsqueeze(2);
-  const int64_t M = x.size(0), batch = x.size(1), steps = x.size(2), n_in = x.size(3);
+  // the rows gathered step-major, (M, steps, batch, inputs), in one pass: the layout that
+  // RecurrentStack._logits makes by transposing all_x[index], with the same values
+  const int64_t M = index.size(0), batch = index.size(1), steps = all_x.size(1), n_in = all_x.size(2);
   const int64_t gates = params[0].size(2), width = params[0].size(3), row = gates * width;
-  x = x.transpose(1, 2).reshape({M, steps * batch, n_in});
+  const auto rows = (index.unsqueeze(1) * steps + at::arange(steps, index.options()).view({1, steps, 1})).reshape({-1});
+  auto x = all_x.reshape({-1, n_in}).index_select(0, rows).view({M, steps, batch, n_in});
+  if (input_mask.numel() > 0) x = x * input_mask.unsqueeze(1);
+  x = x.view({M, steps * batch, n_in});
   const auto w_input = take(params[0]).reshape({M, n_in, row});
   const auto b_input = take(params[1]), b_state = take(params[3]);
   const auto inner = gru ? b_state.select(1, 2).contiguous() : at::empty({0}, x.options());
@@ -436,7 +439,7 @@ std::vector<at::Tensor> mlp_train_step(const at::Tensor& all_x, const at::Tensor
   const auto take = [&](const at::Tensor& p) { return pick ? p.index({members}) : p; };
   const size_t layers = weights.size();
   std::vector<at::Tensor> w(layers), inputs(layers);  // each layer's weights and input (a ReLU's output)
-  auto h = all_x.index({index});
+  auto h = all_x.index_select(0, index.reshape({-1})).view({index.size(0), index.size(1), all_x.size(1)});  // all_x[index]
   for (size_t i = 0; i < layers; ++i) {
     w[i] = take(weights[i]);
     inputs[i] = h;
