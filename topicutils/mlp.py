@@ -122,7 +122,7 @@ class StackableMLPClassifier(StackableClassifier):
     random_state : int or None
         Seeds the weights, the batches and the validation split.
     threads : int
-        Torch threads of one fit.
+        Torch threads of one fit or prediction.
     """
 
     #: Settings of the fits trained in one stack (topicutils.search).

@@ -352,7 +352,8 @@ class RecurrentClassifier(StackableClassifier):
     random_state : int or None
         Seeds the weights, the dropout masks, the batches and the validation split.
     threads : int
-        Torch threads of one fit (1 lets the grid search run fits in parallel).
+        Torch threads of one fit or prediction (1 lets the grid search run fits in parallel,
+        and a process that shares the cores with others wastes none spinning).
     """
 
     def __init__(self, cell="gru", hidden_size=16, batch_size=16, dropout=0.1, recurrent_dropout=0.1,

@@ -23,6 +23,7 @@ where it does not apply.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -37,6 +38,23 @@ from tqdm.auto import tqdm
 
 from topicutils import fused_recurrent
 from topicutils.evaluate import macro_f1
+
+
+@contextmanager
+def torch_threads(n: int):
+    """Run the enclosed torch work on ``n`` threads, then go back to the count before.
+
+    A process that shares the cores with others (the book's lanes, a grid search's
+    workers) runs best on one: a torch operation on two threads makes each wait for the
+    other at its end, spinning, while the other waits for a core."""
+    before = torch.get_num_threads()
+    if n != before:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if n != before:
+            torch.set_num_threads(before)
 
 
 def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
@@ -178,8 +196,12 @@ def fit_together(estimators, datasets, progress: bool = False):
     """
     if len({(type(e), e._stack_key()) for e in estimators}) != 1:
         raise ValueError(f"estimators fitted together must be of one kind and share {estimators[0]._stack_key.__doc__}")
+    with torch_threads(estimators[0].threads):
+        return _fit_together(estimators, datasets, progress)
+
+
+def _fit_together(estimators, datasets, progress: bool):
     first = estimators[0]
-    torch.set_num_threads(first.threads)
     generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
     train_x, train_y, val_x, val_y = [], [], [], []
     for e, (X, y, X_val, y_val) in zip(estimators, datasets):
@@ -253,7 +275,8 @@ def fit_together(estimators, datasets, progress: bool = False):
         stack.eval()
         members = torch.tensor(running)
         with torch.no_grad():
-            logits = stack(val_x, members=None) if len(running) == m else stack(val_x[members], members=members)
+            logits = (stack(val_x, members=None) if len(running) == m  # index_select: one copy per row, not per value
+                      else stack(val_x.index_select(0, members), members=members))
             losses = nn.functional.cross_entropy(logits.reshape(-1, n_classes), val_y[members].reshape(-1),
                                                  reduction="none").view(len(running), -1)
             val_loss = (losses * val_weight[members]).sum(dim=1).numpy()
@@ -299,7 +322,7 @@ class StackableClassifier(ClassifierMixin, BaseEstimator):
         if inputs.shape[-1] != self.n_features_in_:
             raise ValueError(f"X has {inputs.shape[-1]} features, but {type(self).__name__} is expecting "
                              f"{self.n_features_in_} features as input")
-        with torch.no_grad():
+        with torch.no_grad(), torch_threads(self.threads):
             return torch.softmax(self._forward(inputs), dim=1).numpy()
 
     def predict(self, X) -> np.ndarray:
