@@ -56,12 +56,25 @@ def test_two_lanes_run_at_once_and_a_failure_is_named(tmp_path):
                _notebook(tmp_path, "09_other", WAITS_FOR.format(mine="b", other="a")),
                _notebook(tmp_path, "10_broken", '# %% tags=["parameters"]\nX: int = 0\n\n# %%\n1 / X\n')]
     finished = []
-    with pytest.raises(RuntimeError, match="10_broken.py failed") as error:  # after 09_other, in its lane
+    with pytest.raises(RuntimeError, match="10_broken.py failed") as error:
         execute_notebooks(sources, tmp_path / "out", {"FOLDER": str(tmp_path)}, jobs=2, progress=False,
                           done=lambda source, seconds: finished.append(source.stem))
     assert "ZeroDivisionError" in str(error.value.__cause__)
-    assert "09_other" in finished and "10_broken" not in finished
+    assert "10_broken" not in finished
+    # the notebook running beside the failure finishes first
     assert {"03_models.ipynb", "09_other.ipynb"} <= {p.name for p in (tmp_path / "out").iterdir()}
+
+
+def test_the_lane_of_stacked_networks_takes_the_others_next_chapter_once_its_own_are_done(tmp_path):
+    # 09 waits for a mark that 10, after it in the other lane, leaves: the run ends only if
+    # the first lane, done with 03, runs 10 beside 09
+    sources = [_notebook(tmp_path, "03_models", '# %% tags=["parameters"]\nFOLDER: str = ""\n'),
+               _notebook(tmp_path, "09_waits", WAITS_FOR.format(mine="b", other="c")),
+               _notebook(tmp_path, "10_marks", WAITS_FOR.format(mine="c", other="b"))]
+    finished = []
+    execute_notebooks(sources, tmp_path / "out", {"FOLDER": str(tmp_path)}, jobs=2, progress=False,
+                      done=lambda source, seconds: finished.append(source.stem))
+    assert finished[0] == "03_models" and set(finished) == {"03_models", "09_waits", "10_marks"}
 
 
 def test_a_command_line_parameter_is_the_literal_it_spells_else_its_text():

@@ -135,7 +135,8 @@ STACKED_CHAPTERS = ("03_models", "05_two_step", "06_sequential", "07_feature_set
 def lanes(sources: list[Path], jobs: int) -> list[list[Path]]:
     """The notebooks in lanes, each run in chapter order, the lanes side by side: the
     chapters of :data:`STACKED_CHAPTERS` in one lane, the others in a second (``jobs`` 1:
-    all in one).
+    all in one). Once the first lane is done, it takes the second's next chapter
+    (:func:`execute_notebooks`), so that neither waits for the other at the end.
 
     Those chapters share cached cells of stacked networks, whose numbers depend, in their
     last bits, on which fits share a stack (a padded width sums in another order), and so
@@ -190,6 +191,8 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
                     bar.write(f"{source.name}: {future.result():.1f} s")
                 if done:
                     done(source, future.result())
+                if not queue and queue is not queues[-1]:  # its own chapters done: it takes the others' next
+                    queue = queues[-1]
                 if queue:
                     submit(queue)
     bar.close()
