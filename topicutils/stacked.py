@@ -45,8 +45,8 @@ def torch_threads(n: int):
     """Run the enclosed torch work on ``n`` threads, then go back to the count before.
 
     A process that shares the cores with others (the book's lanes, a grid search's
-    workers) runs best on one: a torch operation on two threads makes each wait for the
-    other at its end, spinning, while the other waits for a core."""
+    workers) loses no time to spinning on one: a torch operation on two threads makes each
+    wait for the other at its end, spinning, while the other waits for a core."""
     before = torch.get_num_threads()
     if n != before:
         torch.set_num_threads(n)
