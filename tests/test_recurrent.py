@@ -128,7 +128,7 @@ def test_a_member_learns_in_a_stack_as_it_would_alone():
         assert [h["val_loss"] for h in member.history_] == pytest.approx([h["val_loss"] for h in alone.history_], abs=1e-4)
 
 
-def test_fits_and_predictions_run_on_the_models_threads_and_leave_the_process_as_it_was(monkeypatch):
+def test_fits_and_predictions_run_on_the_models_threads(monkeypatch):
     X, y = _planted(n=120)
     model = RecurrentClassifier(hidden_size=4, max_epochs=2, random_state=0, threads=1)
     seen = []
@@ -136,13 +136,14 @@ def test_fits_and_predictions_run_on_the_models_threads_and_leave_the_process_as
     monkeypatch.setattr(RecurrentStack, "compiled_step",
                         lambda self, *a, **k: seen.append(("fit", torch.get_num_threads())) or step(self, *a, **k))
     before = torch.get_num_threads()
-    torch.set_num_threads(2)
     try:
+        torch.set_num_threads(2)
         model.fit(X, y)
+        torch.set_num_threads(2)
         forward = model._forward
         model._forward = lambda inputs: seen.append(("predict", torch.get_num_threads())) or forward(inputs)
         model.predict(X)
-        assert torch.get_num_threads() == 2  # the process's own count, back
+        assert torch.get_num_threads() == 1  # and the process goes on on one
     finally:
         torch.set_num_threads(before)
     assert seen and set(seen) == {("fit", 1), ("predict", 1)}

@@ -17,7 +17,7 @@ import torch
 
 from topicutils.features import SEQUENCE_OFFSETS
 from topicutils.recurrent import to_tensor
-from topicutils.stacked import torch_threads
+from topicutils.stacked import use_threads
 
 
 def selection_curves(runner, group: str, tasks, n: int) -> pd.DataFrame:
@@ -83,8 +83,8 @@ def recurrent_shap(pipeline, background: pd.DataFrame, X: pd.DataFrame, random_s
 
     torch.manual_seed(random_state)
     explainer = shap.GradientExplainer(_Probabilities(model.module_).eval(), reference)
-    with torch_threads(model.threads):
-        values = explainer.shap_values(data, rseed=random_state)
+    use_threads(model.threads)
+    values = explainer.shap_values(data, rseed=random_state)
     return _classes_last(values, len(model.classes_)), scaler.signals_
 
 

@@ -23,7 +23,6 @@ where it does not apply.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -40,21 +39,17 @@ from topicutils import fused_recurrent
 from topicutils.evaluate import macro_f1
 
 
-@contextmanager
-def torch_threads(n: int):
-    """Run the enclosed torch work on ``n`` threads, then go back to the count before.
+def use_threads(n: int) -> None:
+    """Run torch on ``n`` threads in this process from now on (the torch networks' fits and
+    predictions call it with their ``threads``).
 
     A process that shares the cores with others (the book's lanes, a grid search's
-    workers) loses no time to spinning on one: a torch operation on two threads makes each
-    wait for the other at its end, spinning, while the other waits for a core."""
-    before = torch.get_num_threads()
-    if n != before:
+    workers, a test worker) loses no time to spinning on one: a torch operation on two
+    threads makes each wait for the other at its end, spinning, while the other waits for
+    a core. The count is not set back afterwards: the process's other torch work (rows
+    made tensors, a moderator's features) shares the cores as much."""
+    if torch.get_num_threads() != n:
         torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        if n != before:
-            torch.set_num_threads(before)
 
 
 def dropout_mask(shape, rate: float, generator=None) -> torch.Tensor:
@@ -196,12 +191,8 @@ def fit_together(estimators, datasets, progress: bool = False):
     """
     if len({(type(e), e._stack_key()) for e in estimators}) != 1:
         raise ValueError(f"estimators fitted together must be of one kind and share {estimators[0]._stack_key.__doc__}")
-    with torch_threads(estimators[0].threads):
-        return _fit_together(estimators, datasets, progress)
-
-
-def _fit_together(estimators, datasets, progress: bool):
     first = estimators[0]
+    use_threads(first.threads)
     generators = [torch.Generator().manual_seed(0 if e.random_state is None else int(e.random_state)) for e in estimators]
     train_x, train_y, val_x, val_y = [], [], [], []
     for e, (X, y, X_val, y_val) in zip(estimators, datasets):
@@ -322,7 +313,8 @@ class StackableClassifier(ClassifierMixin, BaseEstimator):
         if inputs.shape[-1] != self.n_features_in_:
             raise ValueError(f"X has {inputs.shape[-1]} features, but {type(self).__name__} is expecting "
                              f"{self.n_features_in_} features as input")
-        with torch.no_grad(), torch_threads(self.threads):
+        use_threads(self.threads)
+        with torch.no_grad():
             return torch.softmax(self._forward(inputs), dim=1).numpy()
 
     def predict(self, X) -> np.ndarray:
