@@ -9,8 +9,9 @@ threads spinning at the end of a parallel operation, a waste where processes sha
 cores), in the kernel (page faults, idle), in Python's interpreter, in torch, libsvm or
 NumPy. Per thread (the busiest), its process, its share of all samples, its OpenMP share
 and the seconds from the recording's start of its first and last sample (which tell a
-notebook's kernel from its workers). Writes ``benchmarks/results/<name>.json`` with the commit of the code measured
-(``--commit`` for a recording made before; by default this checkout's).
+notebook's kernel from its workers). Writes ``benchmarks/results/<name>.json`` with the
+commit of the code measured (``--commit`` for a recording made before; by default this
+checkout's).
 """
 
 from __future__ import annotations
@@ -92,16 +93,17 @@ def main() -> int:
         parser.error("give either a command (after --) or --data")
     report = provenance(ROOT)
     if args.data is None:
-        data = Path(tempfile.mkdtemp()) / "perf.data"
-        run = subprocess.run(["perf", "record", "-a", "-F", str(args.frequency), "-o", str(data), "--", *command],
-                             cwd=ROOT)
-        report.update(command=" ".join(command), exit_code=run.returncode)
+        with tempfile.TemporaryDirectory() as folder:  # the recording is summarised, not kept
+            data = Path(folder) / "perf.data"
+            run = subprocess.run(["perf", "record", "-a", "-F", str(args.frequency), "-o", str(data), "--", *command],
+                                 cwd=ROOT)
+            report.update(command=" ".join(command), exit_code=run.returncode, frequency=args.frequency,
+                          **summary(data, args.top))
     else:
-        data = args.data
         if args.commit:
             report["commit"] = args.commit
-        report.update(command=f"a recording made before ({data.name})")
-    report.update(frequency=args.frequency, **summary(data, args.top))
+        report.update(command=f"a recording made before ({args.data.name})", frequency=args.frequency,
+                      **summary(args.data, args.top))
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
