@@ -7,11 +7,12 @@ every core (Linux ``perf``), summarised as shares of the samples.
 The shares show what no Python profiler sees: time in OpenMP's runtime (``libgomp``:
 threads spinning at the end of a parallel operation, a waste where processes share the
 cores), in the kernel (page faults, idle), in Python's interpreter, in torch, libsvm or
-NumPy. Per thread (the busiest), its process, its share of all samples, its OpenMP share
-and the seconds from the recording's start of its first and last sample (which tell a
-notebook's kernel from its workers). Writes ``benchmarks/results/<name>.json`` with the
-commit of the code measured (``--commit`` for a recording made before; by default this
-checkout's).
+NumPy; by function, what within them (MKL's matrix products inside torch, libsvm's
+solver, the compiled recurrence's gates, the tree builder). Per thread (the busiest), its
+process, its share of all samples, its OpenMP share and the seconds from the recording's
+start of its first and last sample (which tell a notebook's kernel from its workers).
+Writes ``benchmarks/results/<name>.json`` with the commit of the code measured
+(``--commit`` for a recording made before; by default this checkout's).
 """
 
 from __future__ import annotations
@@ -58,9 +59,13 @@ def lifetimes(data: Path) -> dict[str, tuple[str, float, float]]:
 
 
 def summary(data: Path, top: int) -> dict:
-    """The recording's shares by library, and per thread (the busiest ``top``)."""
+    """The recording's shares by library, by function (the ``2 * top`` largest) and per
+    thread (the busiest ``top``)."""
     by_library = [dict(library=Path(keys[0]).name if keys[0].startswith("/") else " ".join(keys), percent=p)
                   for p, keys in shares(data, "dso")[:top]]
+    # a line is "library [.] function" ([k]: the kernel's); C++ names are cut where they grow long
+    by_function = [dict(library=Path(keys[0]).name, function=" ".join(keys[2:])[:120], percent=p)
+                   for p, keys in shares(data, "dso,sym")[:2 * top] if len(keys) > 2]
     openmp: dict[str, float] = {}
     for p, keys in shares(data, "pid,dso"):  # perf's "pid" is the thread's id
         tid = keys[0].split(":")[0]
@@ -73,7 +78,7 @@ def summary(data: Path, top: int) -> dict:
         pid, first, last = spans.get(tid, (tid, None, None))
         threads.append(dict(thread=tid, process=pid, command=keys[0].split(":", 1)[-1], percent=p,
                             openmp_percent=round(openmp.get(tid, 0.0), 2), seconds=[first, last]))
-    return dict(by_library=by_library, openmp_percent=round(sum(openmp.values()), 2), threads=threads)
+    return dict(by_library=by_library, by_function=by_function, openmp_percent=round(sum(openmp.values()), 2), threads=threads)
 
 
 def main() -> int:
