@@ -48,9 +48,9 @@ def patience_table(fits, patiences) -> dict:
     """Per patience: the member-epochs the ``fits`` would have run (and their share of what
     they ran), the share that keep the epoch they kept, the kept epochs' mean validation F1."""
     trained = fits[0].patience
-    if any(len(f.history_) != stopped(f.history_, trained)[0] for f in fits):
-        raise RuntimeError(f"a fit's history does not end where its patience {trained} stops it")
     base = [stopped(f.history_, trained) for f in fits]
+    if any(len(f.history_) != epochs for f, (epochs, _) in zip(fits, base)):
+        raise RuntimeError(f"a fit's history does not end where its patience {trained} stops it")
     rows = {}
     for p in sorted({*patiences, trained}):
         runs = [stopped(f.history_, p) for f in fits]
