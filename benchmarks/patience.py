@@ -66,6 +66,7 @@ def patience_table(fits, patiences) -> dict:
 
 def main() -> None:
     from topicutils.experiments import Cell, paper_runner
+    from topicutils.models import MODELS
     from topicutils.paths import PROJECT_ROOT
     from topicutils.profiling import provenance
 
@@ -77,6 +78,10 @@ def main() -> None:
     parser.add_argument("--patience", type=int, nargs="+", default=[2, 3, 5, 7])
     parser.add_argument("--name", default="patience")
     args = parser.parse_args()
+    for name in args.models:  # before any training: a history tells nothing of a larger patience
+        trained = MODELS[name].make(0).patience
+        if max(args.patience) > trained:
+            parser.error(f"{name} trains with patience {trained}: its histories tell nothing of a larger one")
     report = dict(**provenance(PROJECT_ROOT), seeds=args.seeds, models={})
     for name in args.models:
         report["models"][name] = {}
@@ -87,8 +92,6 @@ def main() -> None:
                                   progress=False)
             fits = [pipeline.steps[-1][1] for search, _ in runner._searched.values()  # one setting: every fit is kept
                     for pipeline in search.best_estimators_]
-            if max(args.patience) > fits[0].patience:
-                parser.error(f"a history trained with patience {fits[0].patience} tells nothing of a larger one")
             table = report["models"][name][f"hidden {hidden}, batch {batch}"] = patience_table(fits, args.patience)
             print(name, hidden, batch, table, flush=True)
     RESULTS.mkdir(exist_ok=True)
