@@ -1,7 +1,8 @@
 """Time the tests without the notebooks, as ``make test`` runs them (two workers, the
 tests spread one by one but for those sharing a module fixture), and their slowest tests.
 
-    python benchmarks/tests.py         # writes benchmarks/results/tests.json
+    python benchmarks/tests.py               # writes benchmarks/results/tests.json
+    python benchmarks/tests.py --name try    # or benchmarks/results/try.json
 
 The speed issue's target for these is two minutes on 2 cores. The file names the commit,
 the wall time, pytest's summary line, the twenty slowest test phases and the seconds of
@@ -11,6 +12,7 @@ how busy the machine's cores were (``cpu_busy``: the share of their time not idl
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import subprocess
@@ -23,6 +25,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--name", default="tests", help="results file name, without .json")
+    args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
     from topicutils.profiling import busy_share, cpu_ticks, provenance
 
@@ -44,8 +49,9 @@ def main() -> int:
                   phase_seconds=round(sum(by_file.values()), 1),
                   slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "tests.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"{summary}; {seconds:.0f} s; written {RESULTS / 'tests.json'}")
+    path = RESULTS / f"{args.name}.json"
+    path.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"{summary}; {seconds:.0f} s; written {path}")
     return run.returncode
 
 
