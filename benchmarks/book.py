@@ -23,7 +23,9 @@ each chapter's seconds are then its own wall time, beside the other lane's, and
 machine's CPU time (every core, every process) that was busy during the run: near 1, the
 run is bound by the cores' arithmetic, and no scheduling of its work can make it faster.
 ``cpu_timeline`` gives the same share per 10 s of the run (seconds since the start, share):
-where and when a core was left idle.
+where and when a core was left idle. ``cpu_stolen`` is the share of that time the host of
+a virtual machine took for other work (counted as busy): the same code runs slower by about
+that much, so two runs of it on different days can be told apart by their hosts' share.
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
     from topicutils.cache import code_fingerprint, module_fingerprints
     from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import PROFILE_ENV, BusyTimeline, busy_share, cpu_ticks, git_commit, read_spans, summarise
+    from topicutils.profiling import (PROFILE_ENV, BusyTimeline, busy_share, cpu_ticks, git_commit, read_spans,
+                                      stolen_share, summarise)
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
@@ -71,7 +74,9 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         # the numbers every finished chapter recorded (topicutils.results): the run's record
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
-        report["cpu_busy"] = busy_share(ticks, cpu_ticks())  # how busy the cores were: what more lanes could use
+        now = cpu_ticks()
+        report["cpu_busy"] = busy_share(ticks, now)  # how busy the cores were: what more lanes could use
+        report["cpu_stolen"] = stolen_share(ticks, now)  # and how much of that the host took: the machine's drift
         report["cpu_timeline"] = list(timeline.samples)  # and when they were not
         report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)

@@ -1,13 +1,15 @@
 """Time CI as it runs: ``bash .ci/run`` on a fresh clone of the committed HEAD, with
 ``../shared`` beside it, as CI lays it out.
 
-    python benchmarks/ci.py        # writes benchmarks/results/ci.json
+    python benchmarks/ci.py                                     # writes benchmarks/results/ci.json
+    python benchmarks/ci.py --name ci-try                       # or benchmarks/results/ci-try.json
     python benchmarks/ci.py --keep-results /tmp/quick-results   # and keeps what the quick book recorded
 
 Records the wall time and exit code of the whole run and of its phases (set-up, data
 check, quick book, render, tests: the commands ``make`` echoes start them), with the
 commit, so the CI figures in the README come from a file, and how busy the machine's cores
-were in each phase (``cpu_busy``: the share of their time not idle). The clone's virtual
+were in each phase (``cpu_busy``: the share of their time not idle; ``cpu_stolen``: the share
+their host took for other work). The clone's virtual
 environment is made from the project's own files, as on a fresh machine (packages come
 from pip's and uv's caches where they have them), and the compiled recurrence is built in
 a folder of its own.
@@ -37,9 +39,10 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--keep-results", help="copy the numbers the quick book recorded (results/) to this folder")
+    parser.add_argument("--name", default="ci", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import busy_share, cpu_ticks, git_commit
+    from topicutils.profiling import busy_share, cpu_ticks, git_commit, stolen_share
 
     shared = (ROOT.parent / "shared").resolve()
     with tempfile.TemporaryDirectory() as scratch:
@@ -67,11 +70,13 @@ def main() -> int:
     starts = sorted(marks.items(), key=lambda item: item[1]) + [("end", seconds)]
     phases = {phase: round(end - begin, 1) for (phase, begin), (_, end) in zip(starts, starts[1:])}
     busy = {phase: busy_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
+    stolen = {phase: stolen_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
-                  cpu_busy=busy, cores=os.cpu_count(), machine=platform.machine())
+                  cpu_busy=busy, cpu_stolen=stolen, cores=os.cpu_count(), machine=platform.machine())
     (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "ci.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"CI {'passed' if code == 0 else 'FAILED'} in {seconds} s; written {HERE / 'results' / 'ci.json'}")
+    path = HERE / "results" / f"{args.name}.json"
+    path.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"CI {'passed' if code == 0 else 'FAILED'} in {seconds} s; written {path}")
     return code
 
 

@@ -7,7 +7,8 @@ tests spread one by one but for those sharing a module fixture), and their slowe
 The speed issue's target for these is two minutes on 2 cores. The file names the commit,
 the wall time, pytest's summary line, the twenty slowest test phases and the seconds of
 each test file (every phase of its tests, summed: what the two workers share out), and
-how busy the machine's cores were (``cpu_busy``: the share of their time not idle).
+how busy the machine's cores were (``cpu_busy``: the share of their time not idle) and how
+much of that time their host took for other work (``cpu_stolen``).
 """
 
 from __future__ import annotations
@@ -29,13 +30,13 @@ def main() -> int:
     parser.add_argument("--name", default="tests", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import busy_share, cpu_ticks, provenance
+    from topicutils.profiling import busy_share, cpu_ticks, provenance, stolen_share
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
                "-p", "no:cacheprovider", "--durations=0"]
     start, ticks = time.perf_counter(), cpu_ticks()
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    seconds, busy = time.perf_counter() - start, busy_share(ticks, cpu_ticks())
+    seconds, now = time.perf_counter() - start, cpu_ticks()
     phases = [dict(seconds=float(m.group(1)), phase=m.group(2), test=m.group(3))
               for m in re.finditer(r"^([\d.]+)s (call|setup|teardown)\s+(\S+)$", run.stdout, re.MULTILINE)]
     by_file: dict[str, float] = {}
@@ -45,8 +46,8 @@ def main() -> int:
     by_file = {name: round(seconds, 1) for name, seconds in sorted(by_file.items(), key=lambda item: -item[1])}
     summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
     report = dict(**provenance(ROOT), command=" ".join(command[1:]), exit_code=run.returncode,
-                  seconds=round(seconds, 1), cpu_busy=busy, summary=summary,
-                  phase_seconds=round(sum(by_file.values()), 1),
+                  seconds=round(seconds, 1), cpu_busy=busy_share(ticks, now), cpu_stolen=stolen_share(ticks, now),
+                  summary=summary, phase_seconds=round(sum(by_file.values()), 1),
                   slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name}.json"

@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from topicutils.profiling import PROFILE_ENV, BusyTimeline, cpu_ticks, read_spans, summarise, timed
+from topicutils.profiling import (PROFILE_ENV, BusyTimeline, busy_share, cpu_ticks, read_spans, stolen_share, summarise,
+                                  timed)
 
 
 def test_spans_are_logged_to_the_file_the_environment_names(tmp_path, monkeypatch):
@@ -45,3 +46,12 @@ def test_the_busy_timeline_samples_every_interval_and_sees_a_busy_core():
     assert 4 <= len(times) <= 7 and times[-1] >= 1.3  # one per interval, and the last, shorter one
     assert times == sorted(times)  # (to a tenth of a second: the last may share its stamp)
     assert min(share for _, share in timeline.samples[:-1]) >= 0.8 / os.cpu_count()  # that core, at least
+
+
+def test_the_hosts_stolen_time_is_a_share_of_the_interval_apart_from_the_busy_one():
+    before, after = (100, 1000, 20), (400, 2000, 270)  # (busy, all, stolen) ticks
+    assert busy_share(before, after) == 0.3 and stolen_share(before, after) == 0.25
+    assert stolen_share(before, before) is None and stolen_share(None, after) is None
+    now = cpu_ticks()
+    if now is not None:  # this machine's: stolen time is counted as busy, never more
+        assert 0 <= now[2] <= now[0] <= now[1]

@@ -56,21 +56,32 @@ def provenance(root: str | os.PathLike) -> dict:
                 cores=os.cpu_count())
 
 
-def cpu_ticks() -> tuple[int, int] | None:
-    """The machine's (busy, all) CPU time since boot, in clock ticks, summed over its cores
-    (Linux's ``/proc/stat``), or None where there is none."""
+def cpu_ticks() -> tuple[int, int, int] | None:
+    """The machine's (busy, all, stolen) CPU time since boot, in clock ticks, summed over its
+    cores (Linux's ``/proc/stat``), or None where there is none. *Stolen* is the time a
+    virtual machine's cores waited while the host ran something else: it counts as busy
+    here, but none of it is this machine's work."""
     try:
         ticks = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
     except (OSError, ValueError):
         return None
-    return sum(ticks) - ticks[3] - ticks[4], sum(ticks)  # all but idle and waiting for input/output
+    return sum(ticks) - ticks[3] - ticks[4], sum(ticks), ticks[7]  # busy: all but idle and waiting for input/output
 
 
-def busy_share(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float | None:
+def busy_share(before: tuple[int, int, int] | None, after: tuple[int, int, int] | None) -> float | None:
     """The share of the machine's CPU time that was busy between two :func:`cpu_ticks`."""
     if not before or not after or after[1] <= before[1]:
         return None
     return round((after[0] - before[0]) / (after[1] - before[1]), 3)
+
+
+def stolen_share(before: tuple[int, int, int] | None, after: tuple[int, int, int] | None) -> float | None:
+    """The share of the machine's CPU time stolen by its host between two :func:`cpu_ticks`:
+    how much slower the same work ran than on cores of its own (a run with 0.2 stolen had
+    a fifth of its cores' time taken away)."""
+    if not before or not after or after[1] <= before[1]:
+        return None
+    return round((after[2] - before[2]) / (after[1] - before[1]), 3)
 
 
 class BusyTimeline:
