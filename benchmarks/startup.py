@@ -26,7 +26,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-MODULES = ("pandas", "sklearn", "torch", "skops.io", "topicutils.extract", "topicutils.moderator", "topicutils.experiments")
+MODULES = ("pandas", "sklearn", "torch", "skops.io", "papermill", "topicutils.extract", "topicutils.moderator",
+           "topicutils.experiments")
 
 
 def import_seconds(module: str, repeat: int, env: dict) -> float:
