@@ -27,7 +27,7 @@ endif
 EXECUTE_FLAGS := $(if $(filter 1 true yes,$(QUICK)),--quick) $(if $(N_JOBS),--n-jobs $(N_JOBS)) \
                  --jobs $(NOTEBOOK_JOBS) $(PARAMS)
 
-.PHONY: book notebooks html data test benchmark lab clean espeak
+.PHONY: book notebooks html data bytecode test benchmark lab clean espeak
 
 # uv installs the pinned set in a fraction of pip's time (its downloads run in parallel)
 UV := uv==0.13.15
@@ -53,7 +53,12 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m topicutils.fused_recurrent
 	touch $@
 
-data: $(STAMP)
+# topicutils' bytecode, written once: where PYTHONDONTWRITEBYTECODE is set no import writes it, and every
+# kernel, worker and test process would compile the package from source again (half a second each)
+bytecode: $(STAMP)
+	$(BIN)/python -m compileall -q topicutils
+
+data: $(STAMP) bytecode
 ifdef TOPICUTILS_DATA
 	$(BIN)/python -m topicutils.fetch --check "$(TOPICUTILS_DATA)"
 else
