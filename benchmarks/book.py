@@ -25,7 +25,8 @@ run is bound by the cores' arithmetic, and no scheduling of its work can make it
 ``cpu_timeline`` gives the same share per 10 s of the run (seconds since the start, share):
 where and when a core was left idle. ``cpu_stolen`` is the share of that time the host of
 a virtual machine took for other work (counted as busy): the same code runs slower by about
-that much, so two runs of it on different days can be told apart by their hosts' share.
+that much. It is one cause of the machine's drift, not all of it: a slower or busier host
+core does not show in it.
 """
 
 from __future__ import annotations
