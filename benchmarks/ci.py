@@ -9,10 +9,9 @@ Records the wall time and exit code of the whole run and of its phases (set-up, 
 check, quick book, render, tests: the commands ``make`` echoes start them), with the
 commit, so the CI figures in the README come from a file, and how busy the machine's cores
 were in each phase (``cpu_busy``: the share of their time not idle; ``cpu_stolen``: the share
-their host took for other work). The clone's virtual
-environment is made from the project's own files, as on a fresh machine (packages come
-from pip's and uv's caches where they have them), and the compiled recurrence is built in
-a folder of its own.
+their host took for other work). The clone's virtual environment is made from the
+project's own files, as on a fresh machine (packages come from pip's and uv's caches where
+they have them), and the compiled recurrence is built in a folder of its own.
 """
 
 from __future__ import annotations

@@ -68,20 +68,23 @@ def cpu_ticks() -> tuple[int, int, int] | None:
     return sum(ticks) - ticks[3] - ticks[4], sum(ticks), ticks[7]  # busy: all but idle and waiting for input/output
 
 
-def busy_share(before: tuple[int, int, int] | None, after: tuple[int, int, int] | None) -> float | None:
-    """The share of the machine's CPU time that was busy between two :func:`cpu_ticks`."""
+def _share(before, after, part: int) -> float | None:
+    """Ticks ``part`` of :func:`cpu_ticks` between two readings, as a share of all ticks."""
     if not before or not after or after[1] <= before[1]:
         return None
-    return round((after[0] - before[0]) / (after[1] - before[1]), 3)
+    return round((after[part] - before[part]) / (after[1] - before[1]), 3)
+
+
+def busy_share(before: tuple[int, int, int] | None, after: tuple[int, int, int] | None) -> float | None:
+    """The share of the machine's CPU time that was busy between two :func:`cpu_ticks`."""
+    return _share(before, after, 0)
 
 
 def stolen_share(before: tuple[int, int, int] | None, after: tuple[int, int, int] | None) -> float | None:
     """The share of the machine's CPU time stolen by its host between two :func:`cpu_ticks`:
     how much slower the same work ran than on cores of its own (a run with 0.2 stolen had
     a fifth of its cores' time taken away)."""
-    if not before or not after or after[1] <= before[1]:
-        return None
-    return round((after[2] - before[2]) / (after[1] - before[1]), 3)
+    return _share(before, after, 2)
 
 
 class BusyTimeline:
