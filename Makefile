@@ -54,7 +54,7 @@ $(STAMP): requirements.txt pyproject.toml
 	touch $@
 
 # topicutils' bytecode, written once: where PYTHONDONTWRITEBYTECODE is set no import writes it, and every
-# kernel, worker and test process would compile the package from source again (half a second each)
+# kernel, worker and test process would compile the package from source again
 bytecode: $(STAMP)
 	$(BIN)/python -m compileall -q topicutils
 
