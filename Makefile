@@ -45,12 +45,12 @@ $(STAMP): requirements.txt pyproject.toml
 	# --compile-bytecode: uv writes no .pyc by default, and where PYTHONDONTWRITEBYTECODE is set
 	# (as on this project's machines) no import writes one either, so every kernel, worker and test
 	# process would compile scikit-learn, SciPy and pandas from source again, seconds each
-	$(BIN)/python -m topicutils.fused_recurrent > $(VENV)/recurrence-build.log 2>&1 & build=$$!; \
+	$(BIN)/python -m topicutils.models.nn.fused_recurrent > $(VENV)/recurrence-build.log 2>&1 & build=$$!; \
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python \
 	    -r requirements.txt && \
 	UV_LINK_MODE=copy $(BIN)/python -m uv pip install --quiet --python $(BIN)/python --no-deps -e .; \
 	installed=$$?; wait $$build; exit $$installed
-	$(BIN)/python -m topicutils.fused_recurrent
+	$(BIN)/python -m topicutils.models.nn.fused_recurrent
 	touch $@
 
 # topicutils' bytecode, written once: where PYTHONDONTWRITEBYTECODE is set no import writes it, and every
@@ -60,14 +60,14 @@ bytecode: $(STAMP)
 
 data: $(STAMP) bytecode
 ifdef TOPICUTILS_DATA
-	$(BIN)/python -m topicutils.fetch --check "$(TOPICUTILS_DATA)"
+	$(BIN)/python -m topicutils.data.fetch --check "$(TOPICUTILS_DATA)"
 else
-	$(BIN)/python -m topicutils.fetch
+	$(BIN)/python -m topicutils.data.fetch
 endif
 
 notebooks: data espeak
 	$(if $(filter 1 true yes,$(FRESH)),rm -rf .cache/experiments)
-	$(BIN)/python -m topicutils.execute $(EXECUTE_FLAGS)
+	$(BIN)/python -m topicutils.report.execute $(EXECUTE_FLAGS)
 
 html: $(STAMP)
 	$(BIN)/jupyter-book build . --path-output book -W -n --keep-going

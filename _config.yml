@@ -1,6 +1,6 @@
 # Jupyter Book 1 configuration (Jupyter Book 2 ignores this file: stay on jupyter-book<2).
 # The notebooks are executed beforehand by papermill (`make book` runs
-# `python -m topicutils.execute`) into book/notebooks/; the book renders those outputs.
+# `python -m topicutils.report.execute`) into book/notebooks/; the book renders those outputs.
 title: "Let's move on — a reproduction"
 author: The topic-change book contributors
 copyright: "2026"

@@ -1,5 +1,5 @@
 # Table of contents. Chapters are the executed notebooks in book/notebooks/
-# (generated from notebooks/NN_<section>.py by `python -m topicutils.execute`).
+# (generated from notebooks/NN_<section>.py by `python -m topicutils.report.execute`).
 format: jb-book
 root: book/intro
 parts:

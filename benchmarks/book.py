@@ -9,7 +9,7 @@ work per kind (grid searches per model, selections, SHAP, …), with the git com
 
 Each notebook is executed with papermill as ``make book`` does, into ``book/notebooks/``,
 with an empty experiment cache shared by the chapters (as in a fresh build) and
-``$TOPICUTILS_PROFILE`` set, so the package's :func:`topicutils.profiling.timed` spans
+``$TOPICUTILS_PROFILE`` set, so the package's :func:`topicutils.utils.profiling.timed` spans
 are collected. ``--render`` also times the Jupyter Book build of the executed notebooks.
 Writes ``benchmarks/results/book-<quick|full>.json`` (or ``--name``): the timings and the
 run's record, every number each chapter recorded (its tables with mean, std, count and
@@ -17,7 +17,7 @@ per seed), with the commit and the fingerprint of the computing modules. ``--cac
 runs on a cache that is kept (and may hold cells of an earlier run at the same code
 fingerprint, which are read back, not recomputed): the record is then as honest, the
 timings are not those of a cold build, and the report says which cache it used.
-``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.execute.lanes`);
+``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.report.execute.lanes`);
 each chapter's seconds are then its own wall time, beside the other lane's, and
 ``total_seconds`` is the wall time of them all. ``cpu_busy`` is the share of the
 machine's CPU time (every core, every process) that was busy during the run: near 1, the
@@ -53,16 +53,24 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     after every chapter (``"complete": false`` until every computing chapter has run), so a
     stopped profile keeps what it measured. The front page, which reads a run's record,
     runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
-    ``jobs``: 2 runs the lanes of :func:`topicutils.execute.lanes` side by side."""
-    from topicutils.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
-    from topicutils.cache import code_fingerprint, module_fingerprints
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import (PROFILE_ENV, BusyTimeline, busy_share, cpu_ticks, git_commit, read_spans,
-                                      stolen_share, summarise)
+    ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side."""
+    from topicutils.report.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
+    from topicutils.utils.cache import code_fingerprint, module_fingerprints
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import (
+        PROFILE_ENV,
+        BusyTimeline,
+        busy_share,
+        cpu_ticks,
+        git_commit,
+        read_spans,
+        stolen_share,
+        summarise,
+    )
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
     parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
-    from topicutils import fused_recurrent
+    from topicutils.models.nn import fused_recurrent
 
     # built here, once, before the kernels would each try; the report says which recurrence ran
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
@@ -72,7 +80,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
                   cache="empty" if cache is None else f"kept: {cache}")
 
     def save(spans_file: Path) -> None:
-        # the numbers every finished chapter recorded (topicutils.results): the run's record
+        # the numbers every finished chapter recorded (topicutils.report.results): the run's record
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
         now = cpu_ticks()
@@ -131,7 +139,7 @@ def main() -> None:
         parser.error("--render builds the whole book, which needs every chapter executed: drop --only, or --render")
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name or ('book-quick' if args.quick else 'book-full')}.json"
-    from topicutils.execute import parameter_value
+    from topicutils.report.execute import parameter_value
 
     extra = {name: parameter_value(text) for name, text in args.param}
     report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,

@@ -60,9 +60,9 @@ def main() -> int:
     if not notebook.is_file():
         parser.error(f"{notebook}: no such notebook")
     sys.path.insert(0, str(ROOT))
-    from topicutils.execute import parameter_value
-    from topicutils.paths import CACHE_ENV, RESULTS_ENV
-    from topicutils.profiling import provenance
+    from topicutils.report.execute import parameter_value
+    from topicutils.utils.paths import CACHE_ENV, RESULTS_ENV
+    from topicutils.utils.profiling import provenance
 
     parameters = ({"QUICK": True} if args.quick else {}) | {name: parameter_value(v) for name, v in args.param}
     header = provenance(ROOT)  # before the run: the commit it ran

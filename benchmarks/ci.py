@@ -28,7 +28,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 #: CI's phases after the set-up, each started by the first line that names its command (make echoes them).
-PHASES = [("data check and espeak-ng", "topicutils.fetch"), ("quick book", "topicutils.execute"),
+PHASES = [("data check and espeak-ng", "topicutils.data.fetch"), ("quick book", "topicutils.report.execute"),
           ("render", "jupyter-book build"), ("tests", "python -m pytest")]
 
 
@@ -41,7 +41,7 @@ def main() -> int:
     parser.add_argument("--name", default="ci", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import busy_share, cpu_ticks, git_commit, stolen_share
+    from topicutils.utils.profiling import busy_share, cpu_ticks, git_commit, stolen_share
 
     shared = (ROOT.parent / "shared").resolve()
     with tempfile.TemporaryDirectory() as scratch:

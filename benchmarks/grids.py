@@ -3,12 +3,12 @@ compare the models both give:
 
 - RF: every depth fitted on its own at the grid's largest ``n_estimators`` (as before),
   against one fit at the deepest setting with the other depths cut from it
-  (``topicutils.forests.fit_forests``, what the book runs). The cut forests are forests of
+  (``topicutils.tuning.forests.fit_forests``, what the book runs). The cut forests are forests of
   their depth, not scikit-learn's fits of it: the report gives each depth's macro F1 on
   the fold's validation rows both ways, and how many of the unlimited forest's trees are,
   cut, scikit-learn's trees of that depth;
 - SVM: every setting fitted by libsvm on its own (as before), against fits on kernels
-  computed once per ``gamma`` (``topicutils.kernels.fit_svms``, what the book runs): the
+  computed once per ``gamma`` (``topicutils.tuning.kernels.fit_svms``, what the book runs): the
   same models (``same``).
 
     python benchmarks/grids.py            # writes benchmarks/results/grids.json
@@ -35,8 +35,8 @@ def _fold(runner, spec, task_name: str, grid: dict):
     from sklearn.base import clone
     from sklearn.model_selection import ParameterGrid
 
-    from topicutils.experiments import Cell
-    from topicutils.search import FoldGridSearchCV
+    from topicutils.experiments.runner import Cell
+    from topicutils.tuning.search import FoldGridSearchCV
 
     cell = Cell("all", 0, spec.name, (task_name,), "all")
     columns = runner.cell_columns(cell, task_name)
@@ -60,13 +60,13 @@ def _median_seconds(call, repeats: int):
 def main() -> None:
     from sklearn.base import clone
 
-    from topicutils.evaluate import macro_f1
-    from topicutils.experiments import paper_runner
-    from topicutils.forests import fit_forests, same_tree_at_depth
-    from topicutils.kernels import fit_svms
-    from topicutils.models import model
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import provenance
+    from topicutils.experiments.runner import paper_runner
+    from topicutils.models.registry import model
+    from topicutils.protocol.evaluate import macro_f1
+    from topicutils.tuning.forests import fit_forests, same_tree_at_depth
+    from topicutils.tuning.kernels import fit_svms
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)

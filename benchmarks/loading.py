@@ -31,10 +31,10 @@ def _timed(call, repeats: int) -> dict:
 
 
 def main() -> None:
-    from topicutils.dataset import PAPER_VARIANT, load_utterances
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import provenance
-    from topicutils.sequences import load_sequences
+    from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.data.sequences import load_sequences
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=5)

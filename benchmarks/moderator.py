@@ -79,12 +79,12 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    from topicutils.dataset import PAPER_VARIANT, load_utterances
-    from topicutils.moderator import DEFAULT_MODEL, Moderator, train_moderator
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import provenance
-    from topicutils.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
-    from topicutils.sequences import load_sequences, wide_sequences
+    from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.data.sequences import load_sequences, wide_sequences
+    from topicutils.robot.moderator import DEFAULT_MODEL, Moderator, train_moderator
+    from topicutils.robot.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the models' quick grids")

@@ -83,7 +83,7 @@ def summary(data: Path, top: int) -> dict:
 
 def main() -> int:
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import provenance
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--name", required=True)

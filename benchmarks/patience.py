@@ -32,7 +32,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def stopped(history: list[dict], patience: int) -> tuple[int, int]:
     """The epochs run and the index of the epoch kept, for ``patience``, as
-    :func:`topicutils.stacked.fit_together` stops (a better loss is lower by 1e-6)."""
+    :func:`topicutils.models.nn.stacked.fit_together` stops (a better loss is lower by 1e-6)."""
     best, waited, kept = np.inf, 0, 0
     for epoch, entry in enumerate(history):
         if entry["val_loss"] < best - 1e-6:
@@ -65,10 +65,10 @@ def patience_table(fits, patiences) -> dict:
 
 
 def main() -> None:
-    from topicutils.experiments import Cell, paper_runner
-    from topicutils.models import MODELS
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import provenance
+    from topicutils.experiments.runner import Cell, paper_runner
+    from topicutils.models.registry import MODELS
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="+", default=["GRU", "LSTM"])

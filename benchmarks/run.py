@@ -28,7 +28,7 @@ RESULTS = Path(__file__).parent / "results"
 
 def _stages(runner):
     """The book's experiments in stages: selections, then lists of cells (run together)."""
-    from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, grid
+    from topicutils.experiments.runner import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, grid
 
     splits = runner.split_indices()
     binary = ("step1", "step2")
@@ -47,7 +47,7 @@ def _stages(runner):
 def run(quick: bool, n_jobs: int, only: str | None = None) -> dict:
     """Run every stage (or those whose name contains ``only``) from an empty cache and
     return the timings."""
-    from topicutils.experiments import paper_runner
+    from topicutils.experiments.runner import paper_runner
 
     with tempfile.TemporaryDirectory() as cache:
         os.environ["TOPICUTILS_CACHE"] = cache
@@ -73,8 +73,8 @@ def run(quick: bool, n_jobs: int, only: str | None = None) -> dict:
 
 def inference(n_jobs: int, repeats: int = 300) -> dict:
     """Fit each model once (quick grids) and time single-utterance predictions."""
-    from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, Cell, paper_runner
-    from topicutils.models import model
+    from topicutils.experiments.runner import CLASSIC_MODELS, SEQUENCE_MODELS, Cell, paper_runner
+    from topicutils.models.registry import model
 
     runner = paper_runner("paper", quick=True, n_jobs=n_jobs)
     timings = {}
@@ -95,7 +95,7 @@ def inference(n_jobs: int, repeats: int = 300) -> dict:
 
 def one_cell(spec: str, n_jobs: int) -> dict:
     """Time one full-grid cell, ``MODEL:TASK`` on all sessions and the first split."""
-    from topicutils.experiments import Cell, paper_runner
+    from topicutils.experiments.runner import Cell, paper_runner
 
     name, task_name = spec.split(":")
     with tempfile.TemporaryDirectory() as cache:
@@ -125,8 +125,8 @@ def main() -> None:
     else:
         report = run(args.quick, args.n_jobs, args.only)
         name = ("quick" if args.quick else "full") + (f"-{args.only}" if args.only else "")
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import git_commit
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import git_commit
 
     report.update(date=time.strftime("%Y-%m-%d"), commit=git_commit(PROJECT_ROOT))
     (RESULTS / f"{name}.json").write_text(json.dumps(report, indent=2))

@@ -1,5 +1,5 @@
 """Time the forward selection with the paper's RBF SVM two ways, on the book's data: from
-precomputed kernels (``topicutils.selection.rbf_cv_scores``, what the book runs) and with
+precomputed kernels (``topicutils.tuning.selection.rbf_cv_scores``, what the book runs) and with
 libsvm computing every kernel itself (``cv_score`` per candidate, as before), and check
 that both choose the same features with the same scores.
 
@@ -23,11 +23,11 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def main() -> None:
     from unittest import mock
 
-    from topicutils import selection
-    from topicutils.experiments import Cell, paper_runner
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.preprocessing import make_preprocessor
-    from topicutils.profiling import provenance
+    from topicutils.experiments.runner import Cell, paper_runner
+    from topicutils.protocol.preprocessing import make_preprocessor
+    from topicutils.tuning import selection
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=20, help="features to select (the paper's 20)")

@@ -1,6 +1,6 @@
 """Time the stacked training of the torch networks on real data, as the book trains
 them: every fold fit of the settings given (one by default), for both steps over ``--seeds``
-seeds of the paper's split, trained in stacks (:func:`topicutils.stacked.fit_together`) in
+seeds of the paper's split, trained in stacks (:func:`topicutils.models.nn.stacked.fit_together`) in
 one process.
 
     python benchmarks/stacked.py                  # GRU and LSTM at the grid's widest, smallest-batch setting
@@ -29,9 +29,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def main() -> None:
-    from topicutils.experiments import Cell, paper_runner
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import provenance
+    from topicutils.experiments.runner import Cell, paper_runner
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="+", default=["GRU", "LSTM"])
@@ -45,9 +45,9 @@ def main() -> None:
                         "wall times vary up to twofold from run to run)")
     parser.add_argument("--name", default="stacked")
     args = parser.parse_args()
-    from topicutils import fused_recurrent
-    from topicutils.mlp import StackableMLPClassifier
-    from topicutils.recurrent import RecurrentClassifier
+    from topicutils.models.nn import fused_recurrent
+    from topicutils.models.nn.mlp import StackableMLPClassifier
+    from topicutils.models.nn.recurrent import RecurrentClassifier
 
     classes = {"MLP": StackableMLPClassifier}
     stack_by = {}

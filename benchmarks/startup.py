@@ -26,8 +26,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-MODULES = ("pandas", "sklearn", "torch", "skops.io", "papermill", "topicutils.extract", "topicutils.moderator",
-           "topicutils.experiments")
+MODULES = ("pandas", "sklearn", "torch", "skops.io", "papermill", "topicutils.extraction.extract", "topicutils.robot.moderator",
+           "topicutils.experiments.runner")
 
 
 def import_seconds(module: str, repeat: int, env: dict) -> float:
@@ -46,7 +46,7 @@ def main() -> int:
     parser.add_argument("--name", default="startup", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import provenance
+    from topicutils.utils.profiling import provenance
 
     installed = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     with tempfile.TemporaryDirectory() as empty:

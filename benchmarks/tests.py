@@ -30,7 +30,7 @@ def main() -> int:
     parser.add_argument("--name", default="tests", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.profiling import busy_share, cpu_ticks, provenance, stolen_share
+    from topicutils.utils.profiling import busy_share, cpu_ticks, provenance, stolen_share
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
                "-p", "no:cacheprovider", "--durations=0"]

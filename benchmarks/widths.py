@@ -5,7 +5,7 @@ the widest, for growing numbers of members per size.
     python benchmarks/widths.py                    # GRU and LSTM, widths 8 16 32, batch 8
     python benchmarks/widths.py --cells gru --members 10 50
 
-It decides whether :class:`topicutils.recurrent.RecurrentClassifier` stacks its hidden
+It decides whether :class:`topicutils.models.nn.recurrent.RecurrentClassifier` stacks its hidden
 sizes apart (``stack_by``): one stack pays the per-operation overhead once, but computes
 every member at the widest size. Synthetic inputs of the book's shape (17 steps, 30
 signals); per case the fastest of ``--repeats`` timings of ``--batches`` batches, one torch
@@ -28,7 +28,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def batch_ms(widths, cell: str, batch: int, n_inputs: int, batches: int, repeats: int) -> float:
     """Fastest mean wall time (ms) of one training batch of a stack of ``widths``."""
-    from topicutils.recurrent import RecurrentStack
+    from topicutils.models.nn.recurrent import RecurrentStack
 
     stack = RecurrentStack(n_inputs, widths, 2, cell, [torch.Generator().manual_seed(k) for k in range(len(widths))])
     m, width = len(widths), max(widths)
@@ -50,8 +50,8 @@ def batch_ms(widths, cell: str, batch: int, n_inputs: int, batches: int, repeats
 
 
 def main() -> None:
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.profiling import git_commit
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import git_commit
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cells", nargs="+", default=["gru", "lstm"])

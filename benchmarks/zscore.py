@@ -32,11 +32,11 @@ def _ms(call, repeats: int) -> float:
 
 
 def main() -> None:
-    from topicutils.dataset import load_utterances
-    from topicutils.features import feature_set
-    from topicutils.paths import PROJECT_ROOT
-    from topicutils.preprocessing import ParticipantScaler
-    from topicutils.profiling import git_commit
+    from topicutils.data.dataset import load_utterances
+    from topicutils.data.features import feature_set
+    from topicutils.protocol.preprocessing import ParticipantScaler
+    from topicutils.utils.paths import PROJECT_ROOT
+    from topicutils.utils.profiling import git_commit
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=50)

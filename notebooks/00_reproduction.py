@@ -14,11 +14,21 @@
 # one split; ours also spans five holdout sessions, so our holdout spreads are wider.
 
 # %%
-from topicutils import results
-from topicutils.cache import module_fingerprints
-from topicutils.plots import plot_reproduction
-from topicutils.reproduction import (FULL_RECORD, SESSIONWISE_RECORD, by_table, compare, headline, largest_differences,
-                                     load_record, provenance, sessionwise_recap)
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_reproduction
+from topicutils.report.reproduction import (
+                                     FULL_RECORD,
+                                     SESSIONWISE_RECORD,
+                                     by_table,
+                                     compare,
+                                     headline,
+                                     largest_differences,
+                                     load_record,
+                                     provenance,
+                                     sessionwise_recap,
+)
+from topicutils.utils.cache import module_fingerprints
 
 # %% tags=["parameters"]
 QUICK: bool = False  # unused: the page reads a full run's record in every variant
@@ -28,6 +38,7 @@ RECORD: str = ""  # a run's record to read; "": the committed full run
 SESSIONWISE: str = ""  # a session-wise run's record (chapter 09); "": the committed one
 
 # %%
+check_namespace(globals())
 results.reset("00_reproduction")
 record = load_record(RECORD or FULL_RECORD)
 made = provenance(record, module_fingerprints())

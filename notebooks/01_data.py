@@ -17,12 +17,13 @@
 
 # %%
 
-from topicutils import results
-from topicutils.dataset import PAPER_VARIANT, load_utterances
-from topicutils.describe import class_counts, data_issues, group_summary, session_summary, stamp_offsets
-from topicutils.features import feature_table
-from topicutils.plots import plot_class_balance, plot_sample_times, plot_session_timeline, plot_timing
-from topicutils.sequences import load_sequences
+from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+from topicutils.data.features import feature_table
+from topicutils.data.sequences import load_sequences
+from topicutils.report import results
+from topicutils.report.describe import class_counts, data_issues, group_summary, session_summary, stamp_offsets
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_class_balance, plot_sample_times, plot_session_timeline, plot_timing
 
 # %% tags=["parameters"]
 QUICK: bool = False  # nothing here is costly: the quick run draws the same chapter
@@ -32,6 +33,7 @@ TIMELINE_SESSION: str = "2022-06-28_16-24-42"  # the session drawn as a timeline
 TIMELINE_SPAN: tuple = (0, 600)  # seconds of it to draw
 
 # %%
+check_namespace(globals())
 results.reset("01_data")
 
 # %% [markdown]

@@ -9,11 +9,12 @@
 # tables of the following chapters can be read knowing exactly what went into them.
 
 # %%
-from topicutils import results
-from topicutils.experiments import paper_runner
-from topicutils.features import FEATURE_COLUMNS, feature_table
-from topicutils.plots import plot_feature_groups, plot_normalisation, plot_set_counts
-from topicutils.preprocessing import preprocessing_stages
+from topicutils.data.features import FEATURE_COLUMNS, feature_table
+from topicutils.experiments.runner import paper_runner
+from topicutils.protocol.preprocessing import preprocessing_stages
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_feature_groups, plot_normalisation, plot_set_counts
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one seed instead of five, for CI
@@ -24,6 +25,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 N_PARTICIPANTS: int = 10  # participants drawn in the normalisation figure
 
 # %%
+check_namespace(globals())
 results.reset("02_features")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_jobs=N_JOBS, unseen=UNSEEN)
 

@@ -19,15 +19,24 @@
 # will measure what doing so online costs).
 #
 # The MLP is scikit-learn's network (ReLU layers, softmax, Adam, a small L2 penalty)
-# trained in torch (`topicutils.mlp`), because the paper stops it early on the validation
+# trained in torch (`topicutils.models.nn.mlp`), because the paper stops it early on the validation
 # fold, which scikit-learn cannot: its own early stopping holds out a share of the already
 # oversampled training rows, so copies of one utterance would sit on both sides.
 
 # %%
-from topicutils import results
-from topicutils.experiments import CLASSIC_MODELS, GROUPS, grid, paper_runner
-from topicutils.plots import plot_score_heatmap, plot_scores_vs_paper
-from topicutils.tables import KEYS, best_params, score_summary, side_by_side, value, variant_summary, with_reference
+from topicutils.experiments.runner import CLASSIC_MODELS, GROUPS, grid, paper_runner
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_score_heatmap, plot_scores_vs_paper
+from topicutils.report.tables import (
+    KEYS,
+    best_params,
+    score_summary,
+    side_by_side,
+    value,
+    variant_summary,
+    with_reference,
+)
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids and one seed, for CI
@@ -39,6 +48,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 COMPARE_PUBLIC: bool = True  # also run all sessions on the other data variant
 
 # %%
+check_namespace(globals())
 results.reset("03_models")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 models = CLASSIC_MODELS + ("heuristic",)
@@ -93,7 +103,7 @@ plot_scores_vs_paper(by_unseen, hue="unseen", title="holdout macro F1 by how its
 # %% [markdown]
 # ## What the grid searches chose
 # The paper names the tuned hyper-parameters but not their ranges; ours are in
-# `topicutils.models`. The chosen settings, their CV score and the time of one cell:
+# `topicutils.models.registry`. The chosen settings, their CV score and the time of one cell:
 
 # %%
 best_params(scores[scores["model"] != "heuristic"]).head(12)

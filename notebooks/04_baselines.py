@@ -11,11 +11,12 @@
 # training rows.
 
 # %%
-from topicutils import results
-from topicutils.describe import rule_coverage
-from topicutils.experiments import GROUPS, Cell, grid, paper_runner
-from topicutils.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
-from topicutils.tables import class_summary, score_summary, side_by_side, value, with_reference
+from topicutils.experiments.runner import GROUPS, Cell, grid, paper_runner
+from topicutils.report import results
+from topicutils.report.describe import rule_coverage
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_heuristics, plot_score_heatmap, plot_speech_pause
+from topicutils.report.tables import class_summary, score_summary, side_by_side, value, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one seed, for CI
@@ -26,6 +27,7 @@ VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 
 UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 
 # %%
+check_namespace(globals())
 results.reset("04_baselines")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 splits = runner.split_indices()

@@ -19,11 +19,12 @@
 # %%
 import pandas as pd
 
-from topicutils import results
-from topicutils.experiments import CLASSIC_MODELS, TWO_STEP, grid, paper_runner
-from topicutils.plots import plot_confusions, plot_score_heatmap, plot_scores_vs_paper
-from topicutils.tables import KEYS, class_summary, confusion, score_summary, side_by_side, value, with_reference
-from topicutils.tasks import task
+from topicutils.experiments.runner import CLASSIC_MODELS, TWO_STEP, grid, paper_runner
+from topicutils.protocol.tasks import task
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_confusions, plot_score_heatmap, plot_scores_vs_paper
+from topicutils.report.tables import KEYS, class_summary, confusion, score_summary, side_by_side, value, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids and one seed, for CI
@@ -35,6 +36,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 PARTICIPANT_STATS: str = "split"  # participants' statistics from all the split's training rows, or the "task"'s
 
 # %%
+check_namespace(globals())
 results.reset("05_two_step")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN,
                       participant_stats=PARTICIPANT_STATS)

@@ -13,10 +13,11 @@
 # %%
 import pandas as pd
 
-from topicutils import results
-from topicutils.experiments import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, Cell, grid, paper_runner
-from topicutils.plots import plot_learning_curves, plot_score_heatmap, plot_scores_vs_paper
-from topicutils.tables import KEYS, value, best_params, score_summary, side_by_side, with_reference
+from topicutils.experiments.runner import CLASSIC_MODELS, GROUPS, SEQUENCE_MODELS, Cell, grid, paper_runner
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_learning_curves, plot_score_heatmap, plot_scores_vs_paper
+from topicutils.report.tables import KEYS, best_params, score_summary, side_by_side, value, with_reference
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one grid point, few epochs and one seed, for CI
@@ -27,6 +28,7 @@ VARIANT: str = "paper"  # "paper": 25 sessions, complete rows; "public": all 26 
 UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "global"
 
 # %%
+check_namespace(globals())
 results.reset("06_sequential")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS, unseen=UNSEEN)
 splits = runner.split_indices()
@@ -36,7 +38,7 @@ splits = runner.split_indices()
 # The classic models' cells come from the cache of the models chapter (or are computed
 # here if it has not run). The fits of each sequence model's grid search (in the full grid
 # 9 settings × 5 folds), for every seed at once, are trained together as stacked networks
-# (`topicutils.search`), which gives the same models as fitting them one by one, in a
+# (`topicutils.tuning.search`), which gives the same models as fitting them one by one, in a
 # fraction of the time.
 
 # %%
@@ -103,7 +105,7 @@ results.glue("06_sequential", **{f"{m.lower()}_{where}": value(table1, **cell, m
 # - Step 1: GRU {glue:text}`gru_step1_test:.2f` on the test set, RF {glue:text}`rf_step1_test:.2f`.
 #   The GRU fit shown above stopped after {glue:text}`gru_epochs` epochs.
 # - The LSTM and GRU see the 17 samples of 47 signals; their recurrent dropout is our own
-#   variational cell (`topicutils.recurrent`), as PyTorch's fused layers have none.
+#   variational cell (`topicutils.models.nn.recurrent`), as PyTorch's fused layers have none.
 # - Each fold model stops early on its validation fold, as in the paper; the grid search
 #   trains all its fits (every setting, fold and seed of a table cell) at once, as one
 #   stacked network per batch and hidden size.

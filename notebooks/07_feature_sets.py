@@ -14,11 +14,12 @@
 # left out; several selected features may share one signal.
 
 # %%
-from topicutils import results
-from topicutils.selection import selected_set_size
-from topicutils.experiments import CLASSIC_MODELS, SEQUENCE_MODELS, grid, paper_runner
-from topicutils.plots import plot_feature_sets
-from topicutils.tables import KEYS, as_paper_feature_sets, value, score_summary, side_by_side, with_reference
+from topicutils.experiments.runner import CLASSIC_MODELS, SEQUENCE_MODELS, grid, paper_runner
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_feature_sets
+from topicutils.report.tables import KEYS, as_paper_feature_sets, score_summary, side_by_side, value, with_reference
+from topicutils.tuning.selection import selected_set_size
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids, one seed and a top-5 instead of a top-20 set, for CI
@@ -30,6 +31,7 @@ UNSEEN: str = "own"  # z-score of participants without training rows: "own" or "
 TOP_K: int = 20  # size of the selected feature set (the paper's: 20)
 
 # %%
+check_namespace(globals())
 top_k = selected_set_size(TOP_K, QUICK)
 feature_sets = ("acoustic", "kinect", f"top{top_k}", "all")
 results.reset("07_feature_sets")

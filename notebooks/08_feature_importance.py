@@ -11,12 +11,22 @@
 # which also spreads the attribution over the 17 time steps.
 
 # %%
-from topicutils import results
-from topicutils.selection import selected_set_size
-from topicutils.experiments import Cell, paper_runner
-from topicutils.importance import (additivity_error, before_after_share, mean_abs, ranking_agreement, recurrent_shap,
-                                   selection_curves, selection_stability, time_profile, tree_shap)
-from topicutils.plots import plot_importance_bars, plot_selection_curves, plot_time_profile
+from topicutils.experiments.runner import Cell, paper_runner
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_importance_bars, plot_selection_curves, plot_time_profile
+from topicutils.studies.importance import (
+                                   additivity_error,
+                                   before_after_share,
+                                   mean_abs,
+                                   ranking_agreement,
+                                   recurrent_shap,
+                                   selection_curves,
+                                   selection_stability,
+                                   time_profile,
+                                   tree_shap,
+)
+from topicutils.tuning.selection import selected_set_size
 
 # %% tags=["parameters"]
 QUICK: bool = False  # one seed, quick grids and a top-5 selection, for CI
@@ -29,6 +39,7 @@ TASK: str = "step1"  # task whose models are explained
 N_EXPLAINED: int = 200  # evaluation rows explained by SHAP (test and holdout sets)
 
 # %%
+check_namespace(globals())
 top_k = selected_set_size(TOP_K, QUICK)
 results.reset("08_feature_importance")
 runner = paper_runner(VARIANT, quick=QUICK, seed=SEED, n_seeds=N_SEEDS, n_jobs=N_JOBS)

@@ -31,18 +31,34 @@
 # beside both.
 
 # %%
-from topicutils import results
-from topicutils.describe import session_summary
 import pandas as pd
 
-from topicutils.calibration import calibrate, calibration_scores, reliability_table
-from topicutils.generalization import (RHO, STUDY_TASKS, by_group_size, held_out, kfold_runners, protocol_comparison,
-                                       repeated_summary, run_repeated, run_study, session_runner)
-from topicutils.operating import cost_sweep, operating_points, pooled_points, precision_recall_table
-from topicutils.plots import (plot_precision_recall, plot_protocol_scores, plot_reliability, plot_session_heatmap,
-                              plot_session_intervals)
-from topicutils.sessionwise import paired_comparison, pooled_scores, session_scores, summarise
-from topicutils.tables import value
+from topicutils.report import results
+from topicutils.report.describe import session_summary
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import (
+                                       plot_precision_recall,
+                                       plot_protocol_scores,
+                                       plot_reliability,
+                                       plot_session_heatmap,
+                                       plot_session_intervals,
+)
+from topicutils.report.tables import value
+from topicutils.studies.calibration import calibrate, calibration_scores, reliability_table
+from topicutils.studies.generalization import (
+                                       RHO,
+                                       STUDY_TASKS,
+                                       by_group_size,
+                                       held_out,
+                                       kfold_runners,
+                                       protocol_comparison,
+                                       repeated_summary,
+                                       run_repeated,
+                                       run_study,
+                                       session_runner,
+)
+from topicutils.studies.operating import cost_sweep, operating_points, pooled_points, precision_recall_table
+from topicutils.studies.sessionwise import paired_comparison, pooled_scores, session_scores, summarise
 
 # %% tags=["parameters"]
 QUICK: bool = False  # quick grids, two held-out sessions (one per group size) and fewer models, for CI
@@ -61,6 +77,7 @@ AIM_STEP1: float = 0.79  # the macro F1 this study aims at on unseen sessions, s
 AIM_THREE: float = 0.50  # and on three classes
 
 # %%
+check_namespace(globals())
 results.reset("09_generalization")
 models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
 blends = [tuple(b.split("+")) for b in ("RF+LR" if QUICK else BLENDS).split()]

@@ -3,12 +3,12 @@
 #
 # The paper's question is a robot's: 2 s after an utterance ends, should it move the
 # group on? This chapter trains such a decision model with everything it needs
-# (`topicutils.moderator`), saves it as one file a robot can load, and lives each session
+# (`topicutils.robot.moderator`), saves it as one file a robot can load, and lives each session
 # again as the robot would have: one decision at the end of each utterance, knowing only
 # the utterances so far. The paper z-scores every participant with the statistics of the
 # whole session (Hadjiantonis et al., 2024, Sec. V-C), which a robot does not have while
 # the group talks; the moderator keeps running statistics per speaker instead, starting
-# from the training population's, and the last section measures what that costs.
+# from the training population's, and the replays below score both ways.
 #
 # It is judged as a robot would be: how often it would change topic where the annotation
 # says *not appropriate* (an untimely change interrupts a live topic), and how many topic
@@ -19,12 +19,13 @@
 import tempfile
 from pathlib import Path
 
-from topicutils import results
-from topicutils.dataset import PAPER_VARIANT, load_utterances
-from topicutils.moderator import Moderator, train_moderator
-from topicutils.plots import plot_replay, plot_replay_summary
-from topicutils.replay import judge, replay, replay_every_session
-from topicutils.sessionwise import paired_comparison, summarise
+from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_replay, plot_replay_summary
+from topicutils.robot.moderator import Moderator, train_moderator
+from topicutils.robot.replay import judge, replay, replay_every_session
+from topicutils.studies.sessionwise import paired_comparison, summarise
 
 # %% tags=["parameters"]
 QUICK: bool = False  # the quick grid and six sessions replayed, for CI
@@ -36,6 +37,7 @@ TASK: str = "step1"  # "step1": change or not; "three_class" also says how urgen
 SHOWN_SESSION: str = "2022-06-29_08-18-34"  # the session replayed in detail
 
 # %%
+check_namespace(globals())
 results.reset("10_moderator")
 utterances = load_utterances(**PAPER_VARIANT)
 training = dict(model=MODEL, task=TASK, quick=QUICK, random_state=SEED, n_jobs=N_JOBS, cost_untimely=COST_UNTIMELY or None)
@@ -117,7 +119,8 @@ results.glue("10_moderator", n_sessions=len(sessions), model=MODEL,
              online_caught=float(summary.loc["online", "caught_share"]), rule_caught=float(summary.loc["rule", "caught_share"]),
              online_untimely=float(summary.loc["online", "untimely_share"]),
              rule_untimely=float(summary.loc["rule", "untimely_share"]),
-             wins=int(online["wins"]), losses=int(online["losses"]));
+             wins=int(online["wins"]), losses=int(online["losses"]),
+             online_gain=float(summary.loc["online", "f1_macro"] - summary.loc["offline", "f1_macro"]));
 
 # %% [markdown]
 # ## Recap
@@ -133,6 +136,6 @@ results.glue("10_moderator", n_sessions=len(sessions), model=MODEL,
 #   {glue:text}`rule_untimely:.0%`): an untimely change is the costlier mistake; the
 #   `COST_UNTIMELY` parameter moves the moderator's threshold to trade the two (chapter 09
 #   shows the trade on unseen sessions).
-# - What going online costs: with the paper's offline z-score (each participant's whole
+# - Online against offline: with the paper's offline z-score (each participant's whole
 #   session, which a robot cannot have) the same models score {glue:text}`offline_f1:.2f`,
-#   online {glue:text}`online_f1:.2f`.
+#   online {glue:text}`online_f1:.2f` (online minus offline: {glue:text}`online_gain:+.3f`).

@@ -3,7 +3,7 @@
 #
 # A lab with its own robot has a close-talk microphone per participant and a body
 # tracker, not the dataset's CSVs, and the paper's extraction code is not public. This
-# chapter runs the project's extraction (`topicutils.extract`) from raw signals to the
+# chapter runs the project's extraction (`topicutils.extraction.extract`) from raw signals to the
 # dataset's schema and on to a moderator's decisions. There are no raw recordings in the
 # public data, so the session here is made on this machine with known answers: sentences
 # synthesised by `espeak-ng` on three close-talk channels at planted times (each voice
@@ -23,13 +23,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from topicutils import results
-from topicutils.dataset import PAPER_VARIANT, load_utterances
-from topicutils.extract import extract_folder
-from topicutils.moderator import train_moderator
-from topicutils.plots import plot_extracted_utterances, plot_feature_ranges, plot_replay
-from topicutils.replay import replay
-from topicutils.synthetic import synthetic_session
+from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+from topicutils.extraction.extract import extract_folder
+from topicutils.extraction.synthetic import synthetic_session
+from topicutils.report import results
+from topicutils.report.parameters import check_namespace
+from topicutils.report.plots import plot_extracted_utterances, plot_feature_ranges, plot_replay
+from topicutils.robot.moderator import train_moderator
+from topicutils.robot.replay import replay
 
 # %% tags=["parameters"]
 QUICK: bool = False  # a shorter session and the moderator's quick grid, for CI
@@ -38,6 +39,7 @@ N_JOBS: int = 2  # parallel jobs of the moderator's grid search
 N_UTTERANCES: int = 40  # utterances of the synthetic session (QUICK: 10)
 
 # %%
+check_namespace(globals())
 results.reset("11_extraction")
 folder = Path(tempfile.mkdtemp())
 plan = pd.DataFrame(synthetic_session(folder / "recording", n_utterances=10 if QUICK else N_UTTERANCES, seed=SEED))
@@ -88,7 +90,7 @@ published[acoustic].describe(percentiles=[0.05, 0.5, 0.95]).T[["min", "5%", "50%
 # They need not agree: synthetic speech and still bodies are not a discussion. The point
 # is the scale: the energy is openSMILE's log energy as the published one appears to be, the voice
 # quality is openSMILE's, while the pitch is eGeMAPS's F0 in Hz over voiced frames, whose
-# range is narrower than the published tracker's (see `topicutils.acoustics`).
+# range is narrower than the published tracker's (see `topicutils.extraction.acoustics`).
 
 # %%
 columns = ["acoustic_energy_mean_before", "acoustic_pitch_mean_before", "acoustic_jitterLocal_sma3nz_before",

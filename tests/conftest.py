@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from topicutils.dataset import AGGREGATED_DIR, AGGREGATED_SUFFIX, SEQUENTIAL_DIR, SEQUENTIAL_SUFFIX
-from topicutils.paths import data_dir
+from topicutils.data.dataset import AGGREGATED_DIR, AGGREGATED_SUFFIX, SEQUENTIAL_DIR, SEQUENTIAL_SUFFIX
+from topicutils.utils.paths import data_dir
 
 #: Two sessions, one of each group size, copied for tests that damage files.
 SMALL_SESSIONS = ("2022-06-27_11-03-43", "2022-08-04_16-20-10")
@@ -66,7 +66,7 @@ def synthetic_utterances(n_sessions: int = 6, per_session: int = 60, signal: flo
     import numpy as np
     import pandas as pd
 
-    from topicutils.features import FEATURE_COLUMNS, LABEL_DTYPE, LABELS
+    from topicutils.data.features import FEATURE_COLUMNS, LABEL_DTYPE, LABELS
 
     rng = np.random.default_rng(seed)
     n = n_sessions * per_session
@@ -93,8 +93,8 @@ def synthetic_sequences(table, signal: float = 3.0):
     the utterance's end (steps 9-16) in two acoustic signals and the head direction."""
     import numpy as np
 
-    from topicutils.features import SEQUENCE_SIGNALS
-    from topicutils.sequences import wide_sequences
+    from topicutils.data.features import SEQUENCE_SIGNALS
+    from topicutils.data.sequences import wide_sequences
 
     values = np.random.default_rng(0).normal(size=(len(table), 17, len(SEQUENCE_SIGNALS)))
     codes = table["label"].cat.codes.to_numpy()
@@ -104,9 +104,9 @@ def synthetic_sequences(table, signal: float = 3.0):
 
 
 def require_compiled() -> None:
-    """Fail where the compiled library (topicutils.fused_recurrent) did not build; skip
+    """Fail where the compiled library (topicutils.models.nn.fused_recurrent) did not build; skip
     where it is turned off."""
-    from topicutils import fused_recurrent
+    from topicutils.models.nn import fused_recurrent
 
     if os.environ.get(fused_recurrent.FUSED_ENV) == "0":
         pytest.skip(f"{fused_recurrent.FUSED_ENV}=0 turns the compiled library off")

@@ -8,7 +8,7 @@ with JSON lines, as a robot's process (a ROS node, say) would.
     python -m topicutils replay lab-01 --data lab-data --model moderator.skops
 
 ``extract`` turns a folder of recordings (a WAV per participant, a Kinect body-tracking
-export: :mod:`topicutils.extract`) into one session of the dataset's schema.
+export: :mod:`topicutils.extraction.extract`) into one session of the dataset's schema.
 
 ``decide`` reads one JSON object per line: an utterance (its features, ``participant``,
 ``amount_speech``, ``duration_pause``), or ``{"discussion": [ids]}`` to begin a discussion. It
@@ -26,25 +26,25 @@ import sys
 #: The errors whose message is for the person at the command line (printed, no
 #: traceback), by module. Each command imports what it needs only: ``extract`` starts
 #: without scikit-learn and torch.
-USER_ERRORS = {"topicutils.dataset": "DatasetError", "topicutils.moderator": "ModeratorError",
-               "topicutils.voice": "RecordingError"}
+USER_ERRORS = {"topicutils.data.dataset": "DatasetError", "topicutils.robot.moderator": "ModeratorError",
+               "topicutils.extraction.voice": "RecordingError"}
 
 
 def _train(args) -> int:
-    from topicutils.dataset import PAPER_VARIANT, load_utterances
-    from topicutils.models import model
-    from topicutils.moderator import DEFAULT_MODEL, ModeratorError, train_moderator
+    from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.models.registry import model
+    from topicutils.robot.moderator import DEFAULT_MODEL, ModeratorError, train_moderator
 
     name = args.model or DEFAULT_MODEL
 
     utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
     sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
     if model(name).inputs == "sequence":  # the GRU or LSTM, on the 4 Hz sequences
-        from topicutils.sequence_moderator import train_sequence_moderator
+        from topicutils.robot.sequence_moderator import train_sequence_moderator
 
         if args.cost_untimely is not None:
             raise ModeratorError("--cost-untimely chooses the threshold of the aggregated models; give --threshold")
-        from topicutils.sequences import load_sequences, wide_sequences
+        from topicutils.data.sequences import load_sequences, wide_sequences
 
         sequences = load_sequences(utterances)
         wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
@@ -65,9 +65,9 @@ def _train(args) -> int:
 
 
 def _replay(args) -> int:
-    from topicutils.dataset import PAPER_VARIANT, load_utterances
-    from topicutils.moderator import Moderator, ModeratorError
-    from topicutils.replay import judge, replay
+    from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+    from topicutils.robot.moderator import Moderator, ModeratorError
+    from topicutils.robot.replay import judge, replay
 
     variant = args.variant or ("public" if args.data else "paper")  # the paper's 25 are the public dataset's
     utterances = load_utterances(args.data, **(PAPER_VARIANT if variant == "paper" else {}))
@@ -80,7 +80,7 @@ def _replay(args) -> int:
     for who in ("decision", "rule"):
         print(("model" if who == "decision" else "rule ") + ": " + json.dumps(judge(timeline, who)))
     if args.plot:
-        from topicutils.plots import plot_replay
+        from topicutils.report.plots import plot_replay
 
         plot_replay(timeline, f"session {args.session}").savefig(args.plot, dpi=120)
         print(f"plot written to {args.plot}")
@@ -88,7 +88,7 @@ def _replay(args) -> int:
 
 
 def _extract(args) -> int:
-    from topicutils.extract import extract_folder
+    from topicutils.extraction.extract import extract_folder
 
     csv, sequences = extract_folder(args.folder, args.out, args.session)
     print(f"written {csv} and {sequences}")
@@ -100,8 +100,8 @@ def _clean(value):
 
 
 def _decide(args) -> int:
-    from topicutils.moderator import ModeratorError
-    from topicutils.sequence_moderator import load_moderator
+    from topicutils.robot.moderator import ModeratorError
+    from topicutils.robot.sequence_moderator import load_moderator
 
     moderator = load_moderator(args.model)
     if args.participants:
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     train = commands.add_parser("train", help="train a moderator and write it to a file")
     train.add_argument("--out", required=True, help="the moderator file to write (.skops)")
     train.add_argument("--model", help="DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default: the best on unseen "
-                                        "sessions, topicutils.moderator.DEFAULT_MODEL)")
+                                        "sessions, topicutils.robot.moderator.DEFAULT_MODEL)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
     train.add_argument("--features", default="all", help="all, acoustic or kinect")
     which = train.add_mutually_exclusive_group()

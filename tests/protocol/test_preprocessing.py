@@ -1,0 +1,126 @@
+import numpy as np
+import pandas as pd
+import pytest
+from sklearn.base import clone
+
+from topicutils.protocol.preprocessing import ParticipantScaler, make_preprocessor, preprocessing_stages
+
+from conftest import synthetic_utterances
+
+
+def _frame():
+    rng = np.random.default_rng(1)
+    n = 200
+    who = np.repeat(["a", "b", "c", "d"], n // 4)
+    offset = pd.Series(who).map({"a": 0, "b": 10, "c": -5, "d": 3}).to_numpy()
+    return pd.DataFrame({"x": rng.normal(size=n) * 2 + offset, "noise": rng.normal(scale=1e-8, size=n),
+                         "participant": who})
+
+
+def test_each_training_participant_is_standardised():
+    frame = _frame()
+    scaled = ParticipantScaler().fit_transform(frame)
+    stats = scaled.groupby(frame["participant"])["x"].agg(["mean", lambda s: s.std(ddof=0)])
+    np.testing.assert_allclose(stats.iloc[:, 0], 0, atol=1e-12)
+    np.testing.assert_allclose(stats.iloc[:, 1], 1, atol=1e-12)
+
+
+def test_statistics_come_from_training_rows_only():
+    frame = _frame()
+    train, test = frame.iloc[::2], frame.iloc[1::2]
+    scaler = ParticipantScaler().fit(train)
+    expected = train.groupby("participant")["x"].mean()
+    pd.testing.assert_series_equal(scaler.participant_mean_["x"], expected, check_names=False)
+    moved = test.assign(x=test["x"] + 1000)  # changing evaluated rows changes nothing fitted
+    out = scaler.transform(moved)
+    np.testing.assert_allclose(out["x"], (moved["x"] - expected.reindex(moved["participant"]).to_numpy())
+                               / train.groupby("participant")["x"].std(ddof=0).reindex(moved["participant"]).to_numpy())
+
+
+def test_unseen_participants_global_or_own():
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    global_ = ParticipantScaler(unseen="global").fit(train).transform(new)
+    np.testing.assert_allclose(global_["x"], (new["x"] - train["x"].mean()) / train["x"].std(ddof=0))
+    own = ParticipantScaler(unseen="own").fit(train).transform(new)
+    assert own["x"].mean() == pytest.approx(0, abs=1e-12) and own["x"].std(ddof=0) == pytest.approx(1)
+
+
+def test_a_participant_without_a_spread_or_without_an_id_falls_back_to_the_overall_statistics():
+    frame = _frame()
+    train = pd.concat([frame, pd.DataFrame({"x": [7.0], "noise": [0.0], "participant": ["solo"]})], ignore_index=True)
+    scaler = ParticipantScaler(unseen="own").fit(train)
+    overall_mean, overall_std = train["x"].mean(), train["x"].std(ddof=0)
+    probe = pd.DataFrame({"x": [9.0, 9.0, 9.0], "noise": [0.0] * 3, "participant": ["solo", None, "a"]})
+    out = scaler.transform(probe)["x"].to_numpy()
+    a = train.loc[train["participant"] == "a", "x"]
+    np.testing.assert_allclose(out, [(9 - 7) / overall_std,  # one row: its own mean, the overall spread
+                                     (9 - overall_mean) / overall_std,  # no participant: the overall statistics
+                                     (9 - a.mean()) / a.std(ddof=0)])
+
+
+def test_near_constant_columns_are_zeroed_unless_asked():
+    frame = _frame()
+    assert (ParticipantScaler().fit_transform(frame)["noise"] == 0).all()
+    kept = ParticipantScaler(min_std=None).fit_transform(frame)["noise"]
+    assert kept.std(ddof=0) == pytest.approx(1, rel=1e-6)  # the blow-up the default avoids
+
+
+def test_bad_input_is_explained():
+    with pytest.raises(ValueError, match="'participant' column"):
+        ParticipantScaler().fit(pd.DataFrame({"x": [1.0]}))
+    with pytest.raises(ValueError, match="unseen must be"):
+        ParticipantScaler(unseen="maybe").fit(_frame())
+
+
+def test_full_preprocessing_scales_training_rows_to_unit_interval_and_fills_gaps():
+    table = synthetic_utterances()
+    columns = [c for c in table.columns if c.startswith(("acoustic", "kinect"))]
+    table.loc[3, columns[0]] = np.nan
+    prepared = make_preprocessor(columns).fit_transform(table[columns + ["participant"]])
+    assert prepared.shape == (len(table), len(columns)) and not prepared.isna().any().any()
+    assert prepared.min().min() == pytest.approx(-1) and prepared.max().max() == pytest.approx(1)
+    assert list(preprocessing_stages(table[columns + ["participant"]], columns)) == [
+        "raw", "z-score per participant", "min–max to [−1, 1]"]
+
+
+def test_scaler_follows_scikit_learn_conventions():
+    scaler = ParticipantScaler(columns=["x"], unseen="own", min_std=None)
+    assert clone(scaler).get_params() == scaler.get_params()
+    fitted = scaler.fit(_frame())
+    assert list(fitted.get_feature_names_out()) == ["x"]
+
+
+def test_context_rows_count_in_the_statistics_and_are_not_returned():
+    frame = _frame()
+    fitted, context = frame.iloc[::4], frame.drop(index=frame.index[::4])
+    scaler = ParticipantScaler(context=context).fit(fitted)
+    pd.testing.assert_series_equal(scaler.participant_mean_["x"], frame.groupby("participant")["x"].mean(),
+                                   check_names=False)
+    assert len(scaler.transform(fitted)) == len(fitted)
+    with pytest.raises(ValueError, match="context rows lack the columns \\['x'\\]"):
+        ParticipantScaler(context=context.drop(columns="x")).fit(fitted)
+
+
+def test_unseen_participants_own_statistics_can_come_from_all_their_rows():
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    evaluated = new.iloc[:10]  # e.g. a class-balanced share of the holdout participant's rows
+    out = ParticipantScaler(unseen_rows=new).fit(train).transform(evaluated)
+    np.testing.assert_allclose(out["x"], (evaluated["x"] - new["x"].mean()) / new["x"].std(ddof=0))
+    alone = ParticipantScaler().fit(train).transform(evaluated)  # without them: the evaluated rows' own
+    assert alone["x"].mean() == pytest.approx(0, abs=1e-12) and not np.allclose(alone["x"], out["x"])
+
+
+def test_unseen_as_switches_every_scaler_of_a_fitted_pipeline_and_restores_it():
+    from topicutils.protocol.preprocessing import participant_scalers, unseen_as
+    frame = _frame()
+    train, new = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    pipe = make_preprocessor(["x"]).fit(train)
+    own = pipe.transform(new)
+    with unseen_as([pipe], "global"):
+        assert [s.unseen for s in participant_scalers(pipe)] == ["global"]
+        global_ = pipe.transform(new)
+    assert [s.unseen for s in participant_scalers(pipe)] == ["own"]
+    assert not np.allclose(own["x"], global_["x"])
+    np.testing.assert_allclose(pipe.transform(new)["x"], own["x"])

@@ -1,0 +1,65 @@
+"""Spans of work are logged only when asked for, and add up per kind."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from topicutils.utils.profiling import (
+    PROFILE_ENV,
+    BusyTimeline,
+    busy_share,
+    cpu_ticks,
+    read_spans,
+    stolen_share,
+    summarise,
+    timed,
+)
+
+
+def test_spans_are_logged_to_the_file_the_environment_names(tmp_path, monkeypatch):
+    log = tmp_path / "profile.jsonl"
+    monkeypatch.delenv(PROFILE_ENV, raising=False)
+    with timed("ignored"):
+        pass
+    monkeypatch.setenv(PROFILE_ENV, str(log))
+    for model in ("RF", "RF", "DT"):
+        with timed("grid search fits", model=model):
+            sum(range(10_000))
+    with timed("forward selection"):
+        pass
+    spans = read_spans(log)
+    assert len(spans) == 4 and "ignored" not in set(spans["kind"])
+    table = summarise(spans)
+    rf = table[(table["kind"] == "grid search fits") & (table["model"] == "RF")]
+    assert rf["count"].item() == 2
+    assert rf["seconds"].item() == spans.loc[spans["model"] == "RF", "seconds"].sum()
+    assert table["seconds"].is_monotonic_decreasing
+
+
+def test_a_missing_log_is_an_empty_profile(tmp_path):
+    assert summarise(read_spans(tmp_path / "none.jsonl")).empty
+
+
+def test_the_busy_timeline_samples_every_interval_and_sees_a_busy_core():
+    if cpu_ticks() is None:
+        pytest.skip("no /proc/stat here: the timeline stays empty")
+    with BusyTimeline(every=0.25) as timeline:
+        end = time.perf_counter() + 1.3
+        while time.perf_counter() < end:  # one core kept busy the whole time (the sampler waits for the GIL)
+            pass
+    times = [t for t, _ in timeline.samples]
+    assert 4 <= len(times) <= 7 and times[-1] >= 1.3  # one per interval, and the last, shorter one
+    assert times == sorted(times)  # (to a tenth of a second: the last may share its stamp)
+    assert min(share for _, share in timeline.samples[:-1]) >= 0.8 / os.cpu_count()  # that core, at least
+
+
+def test_the_hosts_stolen_time_is_a_share_of_the_interval_apart_from_the_busy_one():
+    before, after = (100, 1000, 20), (400, 2000, 270)  # (busy, all, stolen) ticks
+    assert busy_share(before, after) == 0.3 and stolen_share(before, after) == 0.25
+    assert stolen_share(before, before) is None and stolen_share(None, after) is None
+    now = cpu_ticks()
+    if now is not None:  # this machine's: stolen time is counted as busy, never more
+        assert 0 <= now[2] <= now[0] <= now[1]

@@ -1,0 +1,10 @@
+"""The public dataset: download, schema, and the two tables the book reads.
+
+- :mod:`~topicutils.data.fetch` – the dataset at a pinned commit, every file's hash checked;
+- :mod:`~topicutils.data.features` – the names and groups of the 97 columns and 88 features;
+- :mod:`~topicutils.data.dataset` – ``load_utterances()``: every session's aggregated
+  features in one checked table (:class:`~topicutils.data.dataset.DatasetError` otherwise);
+- :mod:`~topicutils.data.sequences` – ``load_sequences()``: the 4 Hz sequences, aligned.
+
+May import: :mod:`topicutils.utils`.
+"""

@@ -1,0 +1,104 @@
+"""Acoustic features of an utterance from its speaker's close-talk channel, named as the
+dataset names them.
+
+The paper takes, from the speaker's own microphone, the mean, maximum, minimum and
+standard deviation of speech energy and pitch, and the mean of three voice-quality
+measures, jitter, shimmer and the harmonics-to-noise ratio; pitch and voice quality over
+the 2 s before the utterance's end only, energy over the 2 s after it too (Hadjiantonis
+et al., 2024, Sec. III). The voice-quality names are openSMILE's eGeMAPSv02 low-level
+descriptors, which :func:`descriptors` computes with the ``opensmile`` package (10 ms
+hop). What each published column is, as far as its values tell (measured on the public
+data in the extraction chapter):
+
+- ``jitterLocal_sma3nz``, ``shimmerLocaldB_sma3nz``, ``HNRdBACF_sma3nz``: eGeMAPSv02's,
+  averaged over *every* frame of the window, unvoiced frames counting as 0 (openSMILE's
+  value there); the published means have 0 as their 5th percentile, which only that
+  averaging gives;
+- ``energy``: not an eGeMAPSv02 descriptor; its values (−12.4 … −1.3 nepers, quiet
+  frames near −10.5) fit openSMILE's log energy, the natural log of a frame's mean
+  squared sample (a close-talk noise floor near −46 dBFS, loud speech near −6 dBFS),
+  which is what :func:`topicutils.extraction.voice.log_energy` computes on 10 ms frames;
+- ``pitch``: in Hz, and again not openSMILE's (the published minimum of 69.12 Hz and
+  maximum of 2,205 Hz are 22,050 Hz over lags of 319 and 10 samples, an autocorrelation
+  tracker's bounds); here it is eGeMAPSv02's F0 (semitones from 27.5 Hz) in Hz, over the
+  voiced frames only, so its range is narrower than the published one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topicutils.extraction.voice import FRAME, log_energy
+
+#: The voice-quality descriptors, by the dataset's names (eGeMAPSv02's own).
+VOICE_QUALITY = ("jitterLocal_sma3nz", "shimmerLocaldB_sma3nz", "HNRdBACF_sma3nz")
+#: eGeMAPSv02's F0 descriptor and its reference frequency.
+F0 = "F0semitoneFrom27.5Hz_sma3nz"
+WINDOW = 2.0  # seconds before and after an utterance's end
+
+
+def _smile():
+    import opensmile
+
+    return opensmile.Smile(feature_set=opensmile.FeatureSet.eGeMAPSv02,
+                           feature_level=opensmile.FeatureLevel.LowLevelDescriptors)
+
+
+def descriptors(signal: np.ndarray, rate: int) -> pd.DataFrame:
+    """Frame-level descriptors of one channel, indexed by each frame's centre (seconds
+    from the start): the voice-quality descriptors, ``pitch`` (Hz; NaN where unvoiced)
+    and ``energy`` (the log energy of the 10 ms frame around that time)."""
+    lld = _smile().process_signal(np.asarray(signal, dtype=np.float32), rate)
+    starts = lld.index.get_level_values("start").total_seconds().to_numpy()
+    ends = lld.index.get_level_values("end").total_seconds().to_numpy()
+    table = lld[list(VOICE_QUALITY)].reset_index(drop=True).astype(float)
+    semitones = lld[F0].to_numpy(dtype=float)
+    table["pitch"] = np.where(semitones > 0, 27.5 * 2 ** (semitones / 12), np.nan)
+    centre = (starts + ends) / 2
+    energy = log_energy(signal, rate)
+    table["energy"] = energy[np.clip((centre / FRAME).astype(int), 0, len(energy) - 1)]
+    return table.set_axis(pd.Index(centre, name="time"))
+
+
+def _window(frames: pd.DataFrame, start: float, stop: float) -> pd.DataFrame:
+    times = frames.index.to_numpy()
+    return frames[(times > start) & (times <= stop)]
+
+
+def _stats(values: pd.Series) -> dict[str, float]:
+    values = values.dropna()
+    if values.empty:
+        return dict.fromkeys(("mean", "std", "min", "max"), np.nan)
+    return dict(mean=float(values.mean()), std=float(values.std(ddof=0)), min=float(values.min()),
+                max=float(values.max()))
+
+
+def utterance_features(frames: pd.DataFrame, end: float, window: float = WINDOW) -> dict[str, float]:
+    """The dataset's acoustic columns (but ``acoustic_duration``) of an utterance ending at
+    ``end`` (seconds), from its speaker's :func:`descriptors`."""
+    before, after = _window(frames, end - window, end), _window(frames, end, end + window)
+    out = {f"acoustic_{name}_before": float(before[name].mean()) if len(before) else np.nan for name in VOICE_QUALITY}
+    for signal, part, side in (("energy", before, "before"), ("pitch", before, "before"), ("energy", after, "after")):
+        out |= {f"acoustic_{signal}_{stat}_{side}": value for stat, value in _stats(part[signal]).items()}
+    return out
+
+
+def sample_features(frames: pd.DataFrame, end: float, offsets, width: float = 0.5) -> dict[str, np.ndarray]:
+    """The acoustic signals of the 4 Hz sequences: at each of ``offsets`` (seconds from the
+    utterance's end), the statistics of the ``width`` seconds up to that time. Voice
+    quality and pitch stop at the end: later samples repeat the last one before it, as
+    the published sequences do."""
+    names = [f"acoustic_{v}" for v in VOICE_QUALITY] + [f"acoustic_{s}_{t}" for s in ("energy", "pitch")
+                                                        for t in ("mean", "std", "min", "max")]
+    out = {name: np.full(len(offsets), np.nan) for name in names}
+    for k, offset in enumerate(offsets):
+        held = min(offset, 0.0)  # voice and pitch: not past the end
+        voice = _window(frames, end + held - width, end + held)
+        for name in VOICE_QUALITY:
+            out[f"acoustic_{name}"][k] = voice[name].mean() if len(voice) else np.nan
+        for stat, value in _stats(voice["pitch"]).items():
+            out[f"acoustic_pitch_{stat}"][k] = value
+        for stat, value in _stats(_window(frames, end + offset - width, end + offset)["energy"]).items():
+            out[f"acoustic_energy_{stat}"][k] = value
+    return out
