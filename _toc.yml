@@ -21,3 +21,6 @@ parts:
       - file: book/notebooks/09_generalization
       - file: book/notebooks/10_moderator
       - file: book/notebooks/11_extraction
+  - caption: About this book
+    chapters:
+      - file: book/performance

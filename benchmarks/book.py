@@ -54,7 +54,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     stopped profile keeps what it measured. The front page, which reads a run's record,
     runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
     ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side."""
-    from topicutils.report.execute import EXECUTED_DIR, execute_notebook, execute_notebooks, notebook_sources
+    from topicutils.report.execute import EXECUTED_DIR, execute_notebooks, measured_execution, notebook_sources
     from topicutils.utils.cache import code_fingerprint, module_fingerprints
     from topicutils.utils.paths import PROJECT_ROOT
     from topicutils.utils.profiling import (
@@ -76,7 +76,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, jobs=jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                  python=platform.python_version(), complete=False, chapters={},
+                  python=platform.python_version(), complete=False, chapters={}, memory={},
                   cache="empty" if cache is None else f"kept: {cache}")
 
     def save(spans_file: Path) -> None:
@@ -97,9 +97,13 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         os.environ.update(TOPICUTILS_CACHE=str(cache or scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(spans)})
 
-        def done(source: Path, seconds: float) -> None:
-            report["chapters"][source.stem] = round(seconds, 1)
-            print(f"{source.stem}: {report['chapters'][source.stem]} s", flush=True)
+        def done(source: Path, execution) -> None:
+            report["chapters"][source.stem] = round(execution.seconds, 1)
+            report["memory"][source.stem] = {"peak_rss_mb": round(execution.peak_rss / 2**20),
+                                             "peak_pss_mb": None if execution.peak_pss is None else
+                                             round(execution.peak_pss / 2**20)}
+            print(f"{source.stem}: {report['chapters'][source.stem]} s, "
+                  f"{report['memory'][source.stem]['peak_rss_mb']} MB at most", flush=True)
             save(spans)
 
         timeline = BusyTimeline(every=10.0)
@@ -110,9 +114,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
             report["complete"] = only is None  # every chapter that computes has run
             for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
                 save(spans)
-                start = time.perf_counter()
-                execute_notebook(source, EXECUTED_DIR / f"{source.stem}.ipynb", parameters | {"RECORD": str(path)})
-                done(source, time.perf_counter() - start)
+                done(source, measured_execution(source, EXECUTED_DIR / f"{source.stem}.ipynb",
+                                                parameters | {"RECORD": str(path)}))
             if render:
                 start = time.perf_counter()
                 subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),

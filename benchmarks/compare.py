@@ -1,7 +1,8 @@
 """Compare the records of two book runs (``benchmarks/book.py``): which numbers are the
 same, and where they moved, by how much against their spread over seeds.
 
-    python benchmarks/compare.py book-full-e380f28.json book-full.json
+    git show 261ab20:benchmarks/results/book-full.json > /tmp/old.json
+    python benchmarks/compare.py /tmp/old.json book-full.json --name compare-full
 
 Every number each chapter recorded is compared leaf by leaf (NaN equal to NaN); the front
 page (``00_reproduction``) is left out, as it records the run's own date and commit. Each
@@ -9,7 +10,8 @@ table row with a ``mean`` and a ``std`` (a score over seeds and fold models) is 
 the other run's row with the same keys, and the rows that moved are summarised per
 chapter, table and model: how many, the largest shift of the mean, and the largest and
 median shift in units of the first run's ``std`` (none where a row has one score only). Writes
-``benchmarks/results/compare-<first>-<second>.json`` (or ``--name``), with both commits.
+``benchmarks/results/compare-<quick|full>.json`` (by the second record; or ``--name``), with
+both commits.
 """
 
 from __future__ import annotations
@@ -88,12 +90,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("first", help="a record in benchmarks/results/ (or a path)")
     parser.add_argument("second")
-    parser.add_argument("--name", help="name of the results file (default: compare-<first>-<second>)")
+    parser.add_argument("--name", help="name of the results file (default: compare-quick or compare-full)")
     args = parser.parse_args()
     paths = [Path(p) if Path(p).is_file() else RESULTS / p for p in (args.first, args.second)]
-    report = compare(*(json.loads(p.read_text()) for p in paths))
+    records = [json.loads(p.read_text()) for p in paths]
+    report = compare(*records)
     report["files"] = [p.name for p in paths]
-    name = args.name or f"compare-{report['first'][:7]}-{report['second'][:7]}"
+    name = args.name or f"compare-{'quick' if records[1].get('quick') else 'full'}"
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
     for chapter, counts in report["chapters"].items():

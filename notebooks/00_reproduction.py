@@ -1,13 +1,20 @@
 # %% [markdown]
 # # Reproduction at a glance
 #
+# **What this run found.** The full record (commit {glue:text}`commit`, {glue:text}`seeds` seeds) holds
+# {glue:text}`have` of the paper's {glue:text}`cells` published cells, and
+# {glue:text}`within:.0%` of them lie within our spread. Our test-set scores differ from
+# the paper's by {glue:text}`test_difference:+.3f` on average, our holdout scores by
+# {glue:text}`holdout_difference:+.3f`. On unseen sessions: {glue:text}`unseen_text`.
+#
 # Every F1 score the paper publishes (Hadjiantonis et al., 2024, Tables 1–7) beside ours,
 # from the record of the latest full run of this book: five seeds, the full grids, every
 # chapter executed from an empty cache. The project keeps that record in
 # `benchmarks/results/book-full.json`; `python benchmarks/book.py --render` makes a new
 # one. Nothing on this page is typed in: it is all read from that file, so a reader sees
-# the full protocol's numbers without a two-hour build (the quick book that CI builds runs
-# one seed and small grids, and its chapters show those).
+# the full protocol's numbers without running it (its notebooks took
+# {glue:text}`minutes` minutes on two cores; the quick book that CI builds runs one seed
+# and small grids, and its chapters show those).
 #
 # *Within spread* means that our mean lies within one standard deviation (ours, over seeds
 # × fold models) of the paper's. The paper reports the std over the five fold models of

@@ -1,6 +1,12 @@
 # %% [markdown]
 # # The data
 #
+# **What this run found.** The public data has {glue:text}`n_utterances` annotated utterances in
+# {glue:text}`n_sessions` sessions. {glue:text}`share_not_appropriate:.0%` of them are *not
+# appropriate*, and {glue:text}`sessions_without_needed` sessions have no *needed* at all.
+# The paper's variant ({glue:text}`paper_sessions` sessions, complete rows) has the
+# paper's {glue:text}`paper_three_person` three-person utterances.
+#
 # The paper's dataset (Hadjiantonis et al., 2024, Sec. III) comes from discussions in
 # which the Shutter robot moderated groups of two or three people brainstorming about
 # robots at home. Each participant had a close-talk microphone, and an Azure Kinect behind

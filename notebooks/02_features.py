@@ -1,6 +1,12 @@
 # %% [markdown]
 # # Features, normalisation and the paper's split
 #
+# **What this run found.** {glue:text}`n_features` features describe each utterance. The first seed's split
+# trains on {glue:text}`n_train` utterances, {glue:text}`share_not_appropriate:.0%` of them
+# *not appropriate*. It evaluates on a balanced test set of {glue:text}`n_test` and a
+# balanced holdout of {glue:text}`n_holdout`. The balancing reads
+# {glue:text}`balancing_feature`, chosen on the training rows.
+#
 # The models of the paper (Hadjiantonis et al., 2024, Sec. III-B and V-B, V-C) see 88
 # content-free features per utterance. Before any model is fitted, each feature is
 # z-scored per participant and then min–max scaled to [−1, 1], and the data is split into

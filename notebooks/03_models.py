@@ -1,6 +1,12 @@
 # %% [markdown]
 # # Three-class classification with classic models (Table 1)
 #
+# **What this run found.** Over {glue:text}`n_seeds` seed(s), the random forest scores a macro F1 of
+# {glue:text}`rf_test:.2f` on the test set and {glue:text}`rf_holdout:.2f` on the holdout
+# session (the paper, for reference: {glue:text}`rf_test_paper:.2f` and
+# {glue:text}`rf_holdout_paper:.2f`). The best model on the holdout of all sessions is the
+# {glue:text}`best_holdout`.
+#
 # Can a model tell, from the features of the last 4 s, whether the robot should change
 # the topic? The paper answers first with four non-sequential models — a decision tree
 # (DT), a random forest (RF), an RBF-kernel SVM and a multilayer perceptron (MLP) — on the
@@ -16,7 +22,7 @@
 # with their own statistics — the paper standardises "for each participant" (Sec. V-C),
 # and a new group has no training rows to take statistics from. Their own statistics use
 # no label, and a robot could gather them while the group talks (the moderator chapter
-# will measure what doing so online costs).
+# compares doing so online with the paper's offline z-score).
 #
 # The MLP is scikit-learn's network (ReLU layers, softmax, Adam, a small L2 penalty)
 # trained in torch (`topicutils.models.nn.mlp`), because the paper stops it early on the validation

@@ -1,6 +1,12 @@
 # %% [markdown]
 # # Baselines: the robot's rule and feature-based heuristics (Table 4)
 #
+# **What this run found.** The robot's own rule scores a step-1 macro F1 of {glue:text}`spb_test:.2f` on the test
+# sets and {glue:text}`spb_holdout:.2f` on the holdout sessions. The one-feature heuristic
+# scores {glue:text}`heuristic_test:.2f` on three classes (the paper, for reference:
+# {glue:text}`heuristic_test_paper:.2f`). It reads {glue:text}`first_feature`, ranked first
+# in {glue:text}`first_feature_seeds` of {glue:text}`n_seeds` seed(s).
+#
 # Two baselines frame the models (Hadjiantonis et al., 2024, Sec. IV-D). The first is the
 # rule the robot actually used when the data was collected: change the topic after 60 s
 # of speech on it, at a pause of at least 2 s (*speech-and-pause-based*, SPB). It only

@@ -1,6 +1,13 @@
 # %% [markdown]
 # # Two-step binary classification (Tables 2, 3 and 5)
 #
+# **What this run found.** On step 1 (change or not), the random forest scores {glue:text}`rf_step1_test:.2f` on
+# the test set and {glue:text}`rf_step1_holdout:.2f` on the holdout (the paper, for
+# reference: {glue:text}`rf_step1_test_paper:.2f` and {glue:text}`rf_step1_holdout_paper:.2f`).
+# The robot's rule scores {glue:text}`spb_step1_test:.2f` on the same test sets. The two
+# steps chained score {glue:text}`rf_chained_test:.2f` on three classes, against
+# {glue:text}`rf_three_test:.2f` for one three-class forest.
+#
 # Three classes at once may be harder than two decisions in a row. The paper therefore
 # also splits the task (Hadjiantonis et al., 2024, Sec. V-A, Q2): **step 1** tells *not
 # appropriate* from *appropriate/needed* — the robot's own question — and **step 2**,

@@ -1,6 +1,14 @@
 # %% [markdown]
 # # Sequence models: LSTM and GRU on the 4 Hz features (Tables 1 and 2)
 #
+# **What this run found.** On three classes, the GRU scores {glue:text}`gru_test:.2f` on the test set and
+# {glue:text}`gru_holdout:.2f` on the holdout, and the LSTM {glue:text}`lstm_test:.2f` and
+# {glue:text}`lstm_holdout:.2f` (the paper, for reference: {glue:text}`gru_test_paper:.2f`,
+# {glue:text}`gru_holdout_paper:.2f`, {glue:text}`lstm_test_paper:.2f`,
+# {glue:text}`lstm_holdout_paper:.2f`). The random forest scores {glue:text}`rf_test:.2f`
+# and {glue:text}`rf_holdout:.2f`. The best on the holdout is the {glue:text}`best_holdout`
+# ({glue:text}`best_holdout_f1:.2f`).
+#
 # Aggregating each feature over 2 s windows throws away how it moves. The paper's second
 # approach (Hadjiantonis et al., 2024, Sec. IV-C) feeds recurrent networks the same signals
 # sampled at 4 Hz, 17 steps from 2 s before to 2 s after the end of the utterance: an LSTM

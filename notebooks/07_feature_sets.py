@@ -1,6 +1,13 @@
 # %% [markdown]
 # # Which features: acoustic, Kinect, the top twenty, or all (Tables 6 and 7)
 #
+# **What this run found.** On step 1's holdout, the random forest scores {glue:text}`rf_step1_holdout_acoustic:.2f`
+# with the acoustic features, {glue:text}`rf_step1_holdout_kinect:.2f` with the body
+# features, {glue:text}`rf_step1_holdout_top20:.2f` with the {glue:text}`top_k` selected
+# ones and {glue:text}`rf_step1_holdout_all:.2f` with all of them. The best pair of model
+# and set uses the {glue:text}`best_step1_holdout` features
+# ({glue:text}`best_step1_holdout_f1:.2f`).
+#
 # Which kind of signal tells the robot when to move on? The paper answers with the
 # two-step binary classification on all sessions and four feature sets (Hadjiantonis et
 # al., 2024, Sec. VI-D, Tables 6 and 7): the acoustic features only, the Kinect features

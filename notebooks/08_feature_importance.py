@@ -1,6 +1,11 @@
 # %% [markdown]
 # # Feature importance: the forward selection and SHAP
 #
+# **What this run found.** In {glue:text}`first_share:.0%` of the seeds, the forward selection put
+# {glue:text}`first_feature` among its first three features. The forest's SHAP values rank
+# {glue:text}`forest_top` first. {glue:text}`share_before:.0%` of the GRU's attribution lies
+# in the seconds before the utterance's end; its top signal is {glue:text}`gru_top`.
+#
 # Which features carry the decision, and when? Two views. The forward greedy selection
 # with an RBF SVM (Hadjiantonis et al., 2024, Sec. IV-D) ranks features by how much each
 # adds to a cross-validated macro F1; the paper found, for all sessions, maximum speech

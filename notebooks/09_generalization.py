@@ -1,6 +1,15 @@
 # %% [markdown]
 # # Does it work for a new group?
 #
+# **What this run found.** Over {glue:text}`sessions` held-out sessions, the best step-1 model is
+# {glue:text}`best_step1`, at a macro F1 of {glue:text}`best_step1_f1:.2f` (95 % interval
+# {glue:text}`best_step1_low:.2f`–{glue:text}`best_step1_high:.2f`). The robot's rule
+# scores {glue:text}`spb_step1:.2f`, and {glue:text}`best_step1` beats it in
+# {glue:text}`best_wins` sessions and loses in {glue:text}`best_losses`. On three classes,
+# the best is {glue:text}`best_three` at {glue:text}`best_three_f1:.2f`. The paper's
+# protocol scores the random forest's step 1 at {glue:text}`paper_holdout_rf:.2f`, against
+# {glue:text}`sessionwise_rf:.2f` on unseen sessions.
+#
 # A robot deployed in a lab meets groups it has never heard. The paper's protocol does
 # not ask that question directly: its test rows come from the sessions it trains on, and
 # its holdout is one session undersampled to its smallest class (Hadjiantonis et al.,

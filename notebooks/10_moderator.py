@@ -1,6 +1,13 @@
 # %% [markdown]
 # # A moderator a robot can run
 #
+# **What this run found.** Replayed over {glue:text}`n_sessions` sessions, each by a {glue:text}`model` moderator
+# trained without it, the online moderator scores a step-1 macro F1 of
+# {glue:text}`online_f1:.2f`, against {glue:text}`rule_f1:.2f` for the robot's rule. It
+# catches {glue:text}`online_caught:.0%` of the topic ends (the rule:
+# {glue:text}`rule_caught:.0%`). It changes the topic at {glue:text}`online_untimely:.0%` of
+# the *not appropriate* utterances (the rule: {glue:text}`rule_untimely:.0%`).
+#
 # The paper's question is a robot's: 2 s after an utterance ends, should it move the
 # group on? This chapter trains such a decision model with everything it needs
 # (`topicutils.robot.moderator`), saves it as one file a robot can load, and lives each session

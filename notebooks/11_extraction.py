@@ -1,6 +1,12 @@
 # %% [markdown]
 # # From recordings to decisions
 #
+# **What this run found.** Of {glue:text}`planted` planted utterances, the extraction found {glue:text}`found`,
+# {glue:text}`speakers_right:.0%` of them with the right speaker. Their starts lie within
+# {glue:text}`max_start_ms:.0f` ms and their ends within {glue:text}`max_end_ms:.0f` ms of
+# where they were planted. A moderator decided on the extracted session
+# ({glue:text}`changes` changes).
+#
 # A lab with its own robot has a close-talk microphone per participant and a body
 # tracker, not the dataset's CSVs, and the paper's extraction code is not public. This
 # chapter runs the project's extraction (`topicutils.extraction.extract`) from raw signals to the

@@ -40,3 +40,23 @@ def test_the_library_reads_no_benchmark_files():
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
                 path_literal = node.value == "benchmarks" or node.value.startswith("benchmarks/")
                 assert not path_literal or path.name == "paths.py", f"{path}: reads {node.value!r}"
+
+
+def test_the_project_declares_every_package_it_imports():
+    import tomllib
+
+    #: import name -> distribution name, where they differ
+    distributions = {"sklearn": "scikit-learn", "imblearn": "imbalanced-learn", "myst_nb": "myst-nb"}
+    imported = set()
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split(".")[0])
+    third_party = {distributions.get(m, m) for m in imported - set(sys.stdlib_module_names) - {"topicutils"}}
+    declared = set(tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text())["project"]["dependencies"])
+    assert third_party == declared
+    pinned = {line.split("==")[0].lower() for line in (PROJECT_ROOT / "requirements.txt").read_text().splitlines()
+              if "==" in line and not line.startswith("#")}
+    assert {d.lower() for d in declared} <= pinned

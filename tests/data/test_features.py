@@ -8,7 +8,7 @@ from topicutils.data.features import (
 )
 
 
-def test_feature_table_splits_every_name(real_data):
+def test_feature_table_splits_every_name():
     table = feature_table()
     assert len(table) == 88 and table.index.is_unique
     assert table["source"].value_counts().to_dict() == {"kinect": 72, "acoustic": 16}

@@ -101,7 +101,7 @@ def test_null_array_becomes_nan_and_flags_the_row(small_data):
     assert not seq.complete[row]
 
 
-def test_table_from_another_folder_is_refused(small_data, real_data):
+def test_table_from_another_folder_is_refused(small_data):
     table = load_utterances(small_data)
     table.loc[0, "end"] += 5
     with pytest.raises(DatasetError, match="end time differs"):

@@ -13,12 +13,14 @@ from topicutils.protocol.splits import PaperSplit
 from conftest import synthetic_sequences, synthetic_utterances
 
 CELLS = grid(["all"], ["DT", "heuristic"], range(2)) + grid(["all"], ["GRU"], range(2), tasks=("step1",))
+#: The GRU is here to show that a stacked batch travels whole: the smallest that trains.
+TINY_GRU = {"GRU": {"hidden_size": [4], "batch_size": [64], "max_epochs": [3]}}
 
 
 def _runner(**settings):
     table = synthetic_utterances(signal=3.0)
     return ExperimentRunner(table, PaperSplit(n_repeats=2, min_holdout_per_class=3), quick=True, n_select=1, cv=3,
-                            sequences=synthetic_sequences(table), **settings)
+                            sequences=synthetic_sequences(table), grids=TINY_GRU, **settings)
 
 
 def _results(runner):

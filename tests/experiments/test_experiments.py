@@ -125,7 +125,8 @@ def test_tables_put_ours_beside_the_paper():
     assert set(per_class["class"]) == {"not appropriate", "appropriate", "needed"}
 
 
-def test_paper_runner_knows_its_variants(real_data):
+@pytest.mark.usefixtures("real_data")
+def test_paper_runner_knows_its_variants():
     assert len(paper_runner("public", quick=True).utterances) == 2613
     with pytest.raises(ValueError, match="unknown variant"):
         paper_runner("private")

@@ -37,8 +37,7 @@ def test_the_chapters_of_stacked_networks_keep_their_order_in_a_lane_of_their_ow
     assert lanes(sources, 1) == [sources]
     ordered, others = lanes(sources, 2)
     assert [s.stem for s in ordered] == list(STACKED_CHAPTERS)  # in chapter order, as one at a time
-    assert [s.stem for s in others] == ["00_reproduction", "01_data", "02_features", "04_baselines",
-                                        "09_generalization", "10_moderator", "11_extraction"]
+    assert others == [s for s in sources if s not in ordered]  # every other chapter, in chapter order
     assert lanes(ordered[:3], 2) == [ordered[:3]]  # nothing to run beside them
 
 
@@ -83,14 +82,14 @@ def test_a_command_line_parameter_is_the_literal_it_spells_else_its_text():
     assert parameter_value("RF GRU") == "RF GRU" and parameter_value("public") == "public"
 
 
-def test_an_executed_page_folds_its_imports_and_parameters_and_leaves_out_the_injected_cell(tmp_path):
+def test_an_executed_page_folds_its_imports_and_parameters_away(tmp_path):
     import nbformat
 
-    from topicutils.report.execute import HIDE, REMOVE, execute_notebook
+    from topicutils.report.execute import HIDE, execute_notebook
 
     source = _notebook(tmp_path, "01_page", '# %% [markdown]\n# # A page\n\n# %%\nimport math\n\n'
                        '# %% tags=["parameters"]\nSEED: int = 0\n\n# %%\nprint(math.pi + SEED)\n')
     page = nbformat.read(execute_notebook(source, tmp_path / "out" / "01_page.ipynb", {"SEED": 2}), as_version=4)
     tags = [(cell.cell_type, cell.metadata.get("tags", [])) for cell in page.cells]
     assert tags == [("markdown", []), ("code", [HIDE]), ("code", ["parameters", HIDE]),
-                    ("code", ["injected-parameters", REMOVE]), ("code", [])]
+                    ("code", ["injected-parameters", HIDE]), ("code", [])]

@@ -20,10 +20,14 @@ SOURCES = notebook_sources()
 REQUIRED_PARAMETERS = {"QUICK", "SEED", "N_JOBS"}
 
 
-def test_there_are_notebooks():
-    assert [s.stem for s in SOURCES] == ["00_reproduction", "01_data", "02_features", "03_models", "04_baselines", "05_two_step",
-                                         "06_sequential", "07_feature_sets", "08_feature_importance", "09_generalization",
-                                         "10_moderator", "11_extraction"]
+def test_the_book_shows_every_chapter_and_nothing_else():
+    import yaml
+
+    toc = yaml.safe_load((PROJECT_ROOT / "_toc.yml").read_text())
+    pages = [c["file"] for part in toc["parts"] for c in part["chapters"]]
+    chapters = [p.removeprefix("book/notebooks/") for p in pages if p.startswith("book/notebooks/")]
+    assert SOURCES and chapters == [s.stem for s in SOURCES]  # in chapter order
+    assert all((PROJECT_ROOT / f"{p}.md").is_file() for p in pages if not p.startswith("book/notebooks/"))
 
 
 @pytest.mark.parametrize("source", SOURCES, ids=lambda s: s.stem)

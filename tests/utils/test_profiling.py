@@ -63,3 +63,20 @@ def test_the_hosts_stolen_time_is_a_share_of_the_interval_apart_from_the_busy_on
     now = cpu_ticks()
     if now is not None:  # this machine's: stolen time is counted as busy, never more
         assert 0 <= now[2] <= now[0] <= now[1]
+
+
+def test_peak_memory_sums_the_descendants_it_saw():
+    import subprocess
+    import sys
+
+    from topicutils.utils.profiling import PeakMemory
+
+    with PeakMemory(every=0.05) as memory:
+        # a child that holds 200 MB, touched, for a moment
+        subprocess.run([sys.executable, "-c", "import time; block = bytearray(200 * 2**20); time.sleep(1.0)"],
+                       check=True)
+    assert memory.rss > 180 * 2**20
+    assert memory.pss is None or 180 * 2**20 < memory.pss <= memory.rss
+    with PeakMemory(every=0.05) as idle:
+        pass
+    assert idle.rss == 0

@@ -25,7 +25,7 @@ import tempfile
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jupytext
 import nbformat
@@ -34,6 +34,7 @@ from tqdm.auto import tqdm
 
 from topicutils.report.parameters import check_given
 from topicutils.utils.paths import CACHE_ENV, DATA_ENV, PROJECT_ROOT, RESULTS_ENV, results_dir
+from topicutils.utils.profiling import PeakMemory
 
 NOTEBOOK_DIR = PROJECT_ROOT / "notebooks"
 #: Where the executed notebooks go for the book.
@@ -95,30 +96,38 @@ def execute_notebook(
     return output
 
 
-#: Tags of Jupyter Book (myst-nb): a cell folded behind a button, a cell left out.
-HIDE, REMOVE = "hide-cell", "remove-cell"
+#: Jupyter Book's (myst-nb's) tag of a cell folded behind a button.
+HIDE = "hide-cell"
 
 
 def tag_for_the_book(notebook):
-    """Tag an executed notebook so that its page opens with its story: the code cells
-    before the ``parameters`` cell (the imports) and that cell are folded away
-    (:data:`HIDE`), and the cell papermill injected after it is left out (:data:`REMOVE`;
-    the run's parameters are in its record, ``run.json``)."""
+    """Tag an executed notebook so that its page opens with its story: the code cells up
+    to the ``parameters`` cell (the imports, the declared parameters) and the cell
+    papermill injected after it (this run's values) are folded behind a button (:data:`HIDE`)."""
     tags = [cell.metadata.setdefault("tags", []) for cell in notebook.cells]
-    at = next((i for i, t in enumerate(tags) if "parameters" in t), None)
+    at = next((i for i, t in enumerate(tags) if "parameters" in t), -1)
     for i, (cell, cell_tags) in enumerate(zip(notebook.cells, tags)):
-        wanted = REMOVE if "injected-parameters" in cell_tags else \
-            HIDE if at is not None and i <= at and cell.cell_type == "code" else None
-        if wanted and wanted not in cell_tags:
-            cell_tags.append(wanted)
+        folded = "injected-parameters" in cell_tags or (i <= at and cell.cell_type == "code")
+        if folded and HIDE not in cell_tags:
+            cell_tags.append(HIDE)
     return notebook
 
 
-def _timed_execution(source: Path, output: Path, parameters: dict[str, Any]) -> float:
-    """Execute a notebook (:func:`execute_notebook`); return its wall time in seconds."""
+class Execution(NamedTuple):
+    """What one notebook's execution took: its wall time, and the peak memory of its
+    kernel and workers together (:class:`topicutils.utils.profiling.PeakMemory`, bytes)."""
+
+    seconds: float
+    peak_rss: int
+    peak_pss: int | None
+
+
+def measured_execution(source: Path, output: Path, parameters: dict[str, Any], progress: bool = False) -> Execution:
+    """Execute a notebook (:func:`execute_notebook`), timing it and sampling its memory."""
     start = time.perf_counter()
-    execute_notebook(source, output, parameters)
-    return time.perf_counter() - start
+    with PeakMemory() as memory:
+        execute_notebook(source, output, parameters, progress=progress)
+    return Execution(time.perf_counter() - start, memory.rss, memory.pss)
 
 
 #: The chapters that train stacked networks (MLP, LSTM, GRU) in the paper's experiments,
@@ -148,17 +157,17 @@ def lanes(sources: list[Path], jobs: int) -> list[list[Path]]:
 def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[str, Any], jobs: int = 1,
                       done=None, progress: bool = True) -> None:
     """Execute the notebooks into ``output_dir``: their :func:`lanes` side by side, each
-    in chapter order. ``done(source, seconds)`` is called as each one finishes. The first
+    in chapter order. ``done(source, execution)`` is called as each one finishes, with its
+    :class:`Execution`. The first
     failure stops the lanes and is raised (papermill's error names the failing cell).
     ``progress``: a bar per cell (one notebook at a time) or per notebook."""
     queues = lanes(sources, jobs)
     if len(queues) == 1:
         for source in sources:
             print(f"executing {source.name} with {parameters}", flush=True)
-            start = time.perf_counter()
-            execute_notebook(source, output_dir / f"{source.stem}.ipynb", parameters, progress=progress)
+            execution = measured_execution(source, output_dir / f"{source.stem}.ipynb", parameters, progress)
             if done:
-                done(source, time.perf_counter() - start)
+                done(source, execution)
         return
     print(f"executing {len(sources)} notebooks in {len(queues)} lanes at once, with {parameters}", flush=True)
     bar = tqdm(total=len(sources), desc="notebooks", disable=not progress)
@@ -166,7 +175,7 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
     with ProcessPoolExecutor(len(queues), mp_context=multiprocessing.get_context("spawn")) as pool:
         def submit(queue):
             source = queue.pop(0)
-            running[pool.submit(_timed_execution, source, output_dir / f"{source.stem}.ipynb", parameters)] = \
+            running[pool.submit(measured_execution, source, output_dir / f"{source.stem}.ipynb", parameters)] = \
                 (source, queue)
 
         running = {}
@@ -182,7 +191,7 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
                         from future.exception()
                 bar.update()
                 if progress:
-                    bar.write(f"{source.name}: {future.result():.1f} s")
+                    bar.write(f"{source.name}: {future.result().seconds:.1f} s")
                 if done:
                     done(source, future.result())
                 if not queue and queue is not queues[-1]:  # its own chapters done: it takes the others' next

@@ -20,8 +20,10 @@ Cutting costs nothing next to growing the trees again, which took most of the fo
 grid time (``benchmarks/grids.py``); the forests' scores move within their spread over
 seeds (``benchmarks/compare.py``, the full protocol's records before and after).
 ``tests/tuning/test_forests.py`` holds cut trees equal to scikit-learn's wherever the builder's
-draws cannot matter. A cut tree is written through the state of scikit-learn's ``Tree``,
-as pickling writes it; scikit-learn is pinned.
+draws cannot matter. A cut tree is written through the state of scikit-learn's private
+``sklearn.tree._tree.Tree``, as pickling writes it: no public API cuts a fitted tree. This
+is the one module that reaches into it, kept for the share of the full run it saves (the
+book's page *How the book runs fast*); scikit-learn is pinned.
 """
 
 from __future__ import annotations

@@ -13,23 +13,31 @@ the last bit. The grid's scores and choice are those of ``GridSearchCV``
 (``tests/tuning/test_search.py``).
 
 The grid and the forward selection train thousands of SVMs on precomputed kernels, most
-of them small. :func:`fit_predict_precomputed` trains scikit-learn's own
-``SVC(kernel="precomputed")`` under ``config_context(assume_finite=True,
-skip_parameter_validation=True)``, which skips the checks a kernel computed here cannot
-fail. Calling libsvm directly (scikit-learn's private module) skipped the rest of them too,
-but bought too small a share of the full run to keep (the book's page on speed).
+of them small. On a few hundred rows, ``SVC.fit`` and ``predict`` spend most of their time
+on their per-call checks of their inputs, not in libsvm, even under
+``sklearn.config_context(assume_finite=True, skip_parameter_validation=True)``
+(:func:`fit_predict_public`, which still checks each array several times).
+:func:`fit_predict_precomputed` calls libsvm as they do, from scikit-learn's private
+``sklearn.svm._libsvm``, after checking once what they check each time. This is the one
+module that does; measured in turn, the public path takes the forward selection about
+1.45 times as long (``benchmarks/selection.py``, the book's page *How the book runs
+fast*). scikit-learn is pinned, and ``tests/tuning/test_kernels.py`` holds its
+predictions equal to the public path's.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
 from sklearn import config_context
 from sklearn.base import clone
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics.pairwise import euclidean_distances
-from sklearn.svm import SVC
-from sklearn.utils import check_array
+from sklearn.svm import SVC, _libsvm
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils.class_weight import compute_class_weight
 
 
 def rbf_gamma(svm: SVC, X: np.ndarray) -> float:
@@ -49,12 +57,41 @@ def precomputable(estimator) -> bool:
 def fit_predict_precomputed(svm: SVC, kernel: np.ndarray, y, validation_kernel: np.ndarray) -> np.ndarray:
     """The classes that ``svm``'s settings with ``kernel="precomputed"``, fitted on the
     training rows' ``kernel`` (rows x rows) and classes ``y``, predict for the rows of
-    ``validation_kernel`` (rows x training rows), finite kernels taken as given."""
+    ``validation_kernel`` (rows x training rows): ``SVC.fit`` and ``predict``'s result,
+    with finite kernels taken as given."""
     if not precomputable(svm) or svm.break_ties:
         raise ValueError(f"fit_predict_precomputed takes an RBF SVC without Platt's probabilities or broken ties, "
                          f"not {svm!r}")
-    # gamma is not used on a precomputed kernel: a number spares fit the kernel's variance
-    model = clone(svm).set_params(kernel="precomputed", gamma=1.0)
+    kernel, validation_kernel = (np.ascontiguousarray(k, dtype=np.float64) for k in (kernel, validation_kernel))
+    if kernel.shape != (len(kernel), len(kernel)) or validation_kernel.shape[1:] != (len(kernel),):
+        raise ValueError(f"a training kernel of rows x rows and a validation kernel of rows x {len(kernel)} training "
+                         f"rows are needed, not {kernel.shape} and {validation_kernel.shape}")
+    classes, codes = np.unique(np.asarray(y), return_inverse=True)
+    if len(classes) < 2:
+        raise ValueError(f"the training rows hold one class only ({classes[0]!r}): an SVM needs two or more")
+    weights = (np.ones(len(classes)) if svm.class_weight is None
+               else compute_class_weight(svm.class_weight, classes=classes, y=np.asarray(y)))
+    seed = check_random_state(svm.random_state).randint(np.iinfo("i").max)  # SVC.fit draws it (libsvm ignores it here)
+    _libsvm.set_verbosity_wrap(svm.verbose)  # libsvm's own setting, for the process: SVC.fit sets it each time
+    support, vectors, n_support, dual, intercept, prob_a, prob_b, status, _ = _libsvm.fit(
+        kernel, codes.astype(np.float64), svm_type=0, sample_weight=np.empty(0), class_weight=weights,
+        kernel="precomputed", C=svm.C, nu=svm.nu, probability=False, degree=svm.degree, shrinking=svm.shrinking,
+        tol=svm.tol, cache_size=svm.cache_size, coef0=svm.coef0, gamma=0.0, epsilon=svm.epsilon,
+        max_iter=svm.max_iter, random_seed=seed)
+    if not (np.isfinite(dual).all() and np.isfinite(intercept).all()):
+        raise ValueError("the SVM's dual coefficients or intercepts are not finite: check the kernel's values")
+    if status == 1:  # as SVC.fit warns
+        warnings.warn(f"libsvm stopped at max_iter={svm.max_iter} before it converged", ConvergenceWarning, stacklevel=2)
+    predicted = _libsvm.predict(validation_kernel, support, vectors, n_support, dual, intercept, prob_a, prob_b,
+                                svm_type=0, kernel="precomputed", degree=svm.degree, coef0=svm.coef0, gamma=0.0,
+                                cache_size=svm.cache_size)
+    return classes.take(predicted.astype(np.intp))
+
+
+def fit_predict_public(svm: SVC, kernel: np.ndarray, y, validation_kernel: np.ndarray) -> np.ndarray:
+    """:func:`fit_predict_precomputed` through scikit-learn's public API only:
+    ``SVC(kernel="precomputed")`` with the checks a computed kernel cannot fail switched off."""
+    model = clone(svm).set_params(kernel="precomputed", gamma=1.0)  # gamma is not used on a precomputed kernel
     with config_context(assume_finite=True, skip_parameter_validation=True):
         return model.fit(kernel, y).predict(validation_kernel)
 

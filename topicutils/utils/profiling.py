@@ -120,6 +120,46 @@ class BusyTimeline:
         self._thread.join()
 
 
+class PeakMemory:
+    """The peak memory of this process's descendants (a notebook's kernel and the workers
+    it starts), summed over them, while entered: a thread samples them every ``every``
+    seconds. ``rss`` counts a page that two processes share (after a fork) in each of them;
+    ``pss`` splits it between them (Linux only; None elsewhere). Bytes."""
+
+    def __init__(self, every: float = 0.5):
+        self.every, self.rss, self.pss = every, 0, None
+        self._stop = threading.Event()
+
+    def sample(self) -> None:
+        """Read the descendants' memory now; keep the largest sums seen."""
+        import psutil
+
+        rss, pss = 0, 0
+        for process in psutil.Process().children(recursive=True):
+            try:
+                info = process.memory_full_info()
+            except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):  # ended meanwhile
+                continue
+            rss += info.rss
+            pss = None if pss is None or not hasattr(info, "pss") else pss + info.pss
+        self.rss = max(self.rss, rss)
+        if pss is not None:
+            self.pss = max(self.pss or 0, pss)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every):
+            self.sample()
+
+    def __enter__(self) -> PeakMemory:
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
     """The spans logged to a profile file, one row each."""
     lines = Path(path).read_text().splitlines() if Path(path).is_file() else []
