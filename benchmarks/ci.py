@@ -38,6 +38,7 @@ def main() -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--keep-results", help="copy the numbers the quick book recorded (results/) to this folder")
+    parser.add_argument("--keep-book", help="copy the built HTML book (book/_build/html) to this folder, to look at")
     parser.add_argument("--name", default="ci", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
@@ -66,6 +67,8 @@ def main() -> int:
         seconds = round(time.perf_counter() - start, 1)
         if args.keep_results and (parent / "main" / "results").is_dir():
             shutil.copytree(parent / "main" / "results", args.keep_results, dirs_exist_ok=True)
+        if args.keep_book and (parent / "main" / "book" / "_build" / "html").is_dir():
+            shutil.copytree(parent / "main" / "book" / "_build" / "html", args.keep_book, dirs_exist_ok=True)
     starts = sorted(marks.items(), key=lambda item: item[1]) + [("end", seconds)]
     phases = {phase: round(end - begin, 1) for (phase, begin), (_, end) in zip(starts, starts[1:])}
     busy = {phase: busy_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}

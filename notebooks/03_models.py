@@ -82,7 +82,7 @@ holdouts.pivot(index="seed", columns="group", values="holdout_session")
 # features). The paper's values are in the columns marked *paper (reference)*.
 
 # %%
-side_by_side(score_summary(scores), index="model", columns=["group", "set"])
+side_by_side(score_summary(scores), index=["set", "model"], columns="group")
 
 # %%
 plot_score_heatmap(summary);

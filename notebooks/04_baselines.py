@@ -87,7 +87,7 @@ plot_heuristics(members, X.iloc[view.train], y.iloc[view.train]);
 # %%
 heuristic = runner.run(grid(GROUPS, ["heuristic"], splits))
 heuristic_summary = with_reference(score_summary(heuristic))
-side_by_side(score_summary(heuristic), index="model", columns=["group", "set"])
+side_by_side(score_summary(heuristic), index=["set", "model"], columns="group")
 
 # %%
 plot_score_heatmap(heuristic_summary, title="feature-based heuristic, three classes: ours (paper, reference)");

@@ -67,7 +67,7 @@ binary = steps[steps["task"].isin(["step1", "step2"])]
 # its Tables 6 and 7 (all features), and both appear in the reference columns.
 
 # %%
-side_by_side(score_summary(binary), index="model", columns=["task", "set"])
+side_by_side(score_summary(binary), index=["set", "model"], columns="task")
 
 # %%
 plot_score_heatmap(with_reference(score_summary(binary)), columns="task",

@@ -52,7 +52,7 @@ splits = runner.split_indices()
 # %%
 three_class = runner.run(grid(GROUPS, CLASSIC_MODELS + SEQUENCE_MODELS, splits))
 table1 = with_reference(score_summary(three_class))
-side_by_side(score_summary(three_class), index="model", columns=["group", "set"])
+side_by_side(score_summary(three_class), index=["set", "model"], columns="group")
 
 # %%
 plot_scores_vs_paper(table1);
@@ -75,7 +75,7 @@ plot_learning_curves({name: fit.history_ for name, fit in fits.items()});
 steps = runner.run(grid(["all"], CLASSIC_MODELS + SEQUENCE_MODELS, splits, tasks=("step1", "step2")))
 binary = steps[steps["task"].isin(["step1", "step2"])]
 table2 = with_reference(score_summary(binary))
-side_by_side(score_summary(binary), index="model", columns=["task", "set"])
+side_by_side(score_summary(binary), index=["set", "model"], columns="task")
 
 # %%
 plot_score_heatmap(table2, columns="task", title="two-step binary classification, all sessions: ours (paper, reference)");

@@ -59,13 +59,13 @@ summary = with_reference(score_summary(as_paper_feature_sets(scores, top_k)))
 # column is still the paper's top-20.)
 
 # %%
-side_by_side(score_summary(scores[scores["task"] == "step1"]), index="model", columns=["features", "set"])
+side_by_side(score_summary(scores[scores["task"] == "step1"]), index=["features", "model"], columns="set")
 
 # %% [markdown]
 # ## Table 7: *appropriate* vs *needed*
 
 # %%
-side_by_side(score_summary(scores[scores["task"] == "step2"]), index="model", columns=["features", "set"])
+side_by_side(score_summary(scores[scores["task"] == "step2"]), index=["features", "model"], columns="set")
 
 # %% [markdown]
 # Both tables as bars (± one std over seeds and fold models), the paper's scores as black

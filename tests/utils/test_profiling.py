@@ -71,7 +71,7 @@ def test_peak_memory_sums_the_descendants_it_saw():
 
     from topicutils.utils.profiling import PeakMemory
 
-    with PeakMemory(every=0.05) as memory:
+    with PeakMemory(every=0.05, pss_every=2) as memory:
         # a child that holds 200 MB, touched, for a moment
         subprocess.run([sys.executable, "-c", "import time; block = bytearray(200 * 2**20); time.sleep(1.0)"],
                        check=True)

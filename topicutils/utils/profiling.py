@@ -122,33 +122,41 @@ class BusyTimeline:
 
 class PeakMemory:
     """The peak memory of this process's descendants (a notebook's kernel and the workers
-    it starts), summed over them, while entered: a thread samples them every ``every``
-    seconds. ``rss`` counts a page that two processes share (after a fork) in each of them;
-    ``pss`` splits it between them (Linux only; None elsewhere). Bytes."""
+    it starts), summed over them, while entered: a thread reads their resident memory every
+    ``every`` seconds. ``rss`` counts a page that two processes share (after a fork) in each
+    of them; ``pss`` splits it between them (Linux only; None elsewhere). Bytes.
 
-    def __init__(self, every: float = 0.5):
-        self.every, self.rss, self.pss = every, 0, None
-        self._stop = threading.Event()
+    Reading ``pss`` walks a process's page tables (some 20 ms for 500 MB), so it is read
+    every ``pss_every`` samples only: its peak may miss a short one that ``rss`` saw."""
 
-    def sample(self) -> None:
-        """Read the descendants' memory now; keep the largest sums seen."""
+    def __init__(self, every: float = 0.5, pss_every: int = 20):
+        self.every, self.pss_every, self.rss, self.pss = every, pss_every, 0, None
+        self._stop, self._samples = threading.Event(), 0
+
+    def sample(self, pss: bool = True) -> None:
+        """Read the descendants' resident memory now (and their ``pss`` if asked); keep the
+        largest sums seen."""
         import psutil
 
-        rss, pss = 0, 0
+        rss, shared = 0, 0
         for process in psutil.Process().children(recursive=True):
             try:
-                info = process.memory_full_info()
+                if pss:
+                    info = process.memory_full_info()
+                    shared = None if shared is None or not hasattr(info, "pss") else shared + info.pss
+                else:
+                    info = process.memory_info()
             except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):  # ended meanwhile
                 continue
             rss += info.rss
-            pss = None if pss is None or not hasattr(info, "pss") else pss + info.pss
         self.rss = max(self.rss, rss)
-        if pss is not None:
-            self.pss = max(self.pss or 0, pss)
+        if pss and shared is not None:
+            self.pss = max(self.pss or 0, shared)
 
     def _run(self) -> None:
         while not self._stop.wait(self.every):
-            self.sample()
+            self._samples += 1
+            self.sample(pss=self._samples % self.pss_every == 1)
 
     def __enter__(self) -> PeakMemory:
         self._thread = threading.Thread(target=self._run, daemon=True)
