@@ -24,17 +24,9 @@
 from topicutils.report import results
 from topicutils.report.parameters import check_namespace
 from topicutils.report.plots import plot_reproduction
-from topicutils.report.reproduction import (
-                                     FULL_RECORD,
-                                     SESSIONWISE_RECORD,
-                                     by_table,
-                                     compare,
-                                     headline,
-                                     largest_differences,
-                                     load_record,
-                                     provenance,
-                                     sessionwise_recap,
-)
+from topicutils.report.reproduction import (FULL_RECORD, SESSIONWISE_RECORD, by_table, compare, headline,
+                                           headline_table, largest_differences, load_record, provenance,
+                                           provenance_table, sessionwise_recap)
 from topicutils.utils.cache import module_fingerprints
 
 # %% tags=["parameters"]
@@ -49,7 +41,7 @@ check_namespace(globals())
 results.reset("00_reproduction")
 record = load_record(RECORD or FULL_RECORD)
 made = provenance(record, module_fingerprints())
-made
+provenance_table(made)
 
 # %% [markdown]
 # `changed` lists the package's computing modules whose code (comments and docstrings
@@ -83,7 +75,7 @@ summary.round(3)
 # %%
 sessionwise = load_record(SESSIONWISE or SESSIONWISE_RECORD) if SESSIONWISE or SESSIONWISE_RECORD.is_file() else None
 best = headline(comparison, sessionwise)
-best.round(3)
+headline_table(best)
 
 # %% [markdown]
 # ## Where we differ most

@@ -56,7 +56,7 @@ utterances = load_utterances()
 sequences = load_sequences(utterances)
 print(f"{len(utterances)} labelled utterances in {utterances['session'].nunique()} sessions; "
       f"sequences {sequences.values.shape} (utterances, steps, signals)")
-utterances.iloc[:3, :12]  # the first of its 106 columns: who spoke when, and the label
+utterances.iloc[:3, :7]  # the first of its 106 columns: who spoke when, and the label
 
 # %% [markdown]
 # ## The public data and the paper's figures

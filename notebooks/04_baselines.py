@@ -69,7 +69,7 @@ side_by_side(spb_classes, index="class", columns=["set"])
 
 # %%
 rankings = runner.rankings(GROUPS, "three_class")
-rankings.pivot(index=["group", "seed"], columns="step", values="feature")
+rankings.set_index(["group", "seed", "step"])[["feature"]]
 
 # %% [markdown]
 # The heuristics of the first seed, on all sessions: each feature's distribution per class

@@ -85,10 +85,28 @@ def by_table(comparison: pd.DataFrame) -> pd.DataFrame:
 
 
 def largest_differences(comparison: pd.DataFrame, n: int = 10) -> pd.DataFrame:
-    """The ``n`` cells where ours and the paper's differ most, largest first."""
+    """The ``n`` cells where ours and the paper's differ most, largest first, indexed by
+    the cell (table, task, group, model, features, set, class)."""
     order = comparison["difference"].abs().sort_values(ascending=False).index
-    return comparison.loc[order[:n], ["table", "task", "group", "model", "features", "set", "class", "ours",
-                                       "ours_std", "paper", "paper_std", "difference"]].reset_index(drop=True)
+    cells = ["table", "task", "group", "model", "features", "set", "class"]
+    return comparison.loc[order[:n], cells + ["ours", "paper", "difference"]].set_index(cells)
+
+
+def provenance_table(made: dict) -> pd.DataFrame:
+    """:func:`provenance` as a table of one column, for the page."""
+    shown = {k: ", ".join(v) or "none" if isinstance(v, list) else v for k, v in made.items()}
+    return pd.Series(shown, name="the record").to_frame()
+
+
+def headline_table(best: pd.DataFrame) -> pd.DataFrame:
+    """:func:`headline` for the page: by task and evaluation, the scores to two decimals
+    and the interval as one column."""
+    interval = [f"{lo:.2f}–{hi:.2f}" if pd.notna(lo) else "" for lo, hi in
+                zip(best.get("ci_low", pd.Series(np.nan, best.index)), best.get("ci_high", pd.Series(np.nan, best.index)))]
+    table = best.set_index(["task", "evaluation"])[["paper_model", "paper", "ours_same_model", "our_best_model",
+                                                    "our_best"]].round(2)
+    table.columns = ["paper's best", "paper (reference)", "ours, that model", "our best", "ours"]
+    return table.assign(**{"95 % interval": interval}).fillna("")
 
 
 def provenance(record: dict, modules: dict[str, str] | None = None) -> dict:
