@@ -19,10 +19,10 @@ on their per-call checks of their inputs, not in libsvm, even under
 (:func:`fit_predict_public`, which still checks each array several times).
 :func:`fit_predict_precomputed` calls libsvm as they do, from scikit-learn's private
 ``sklearn.svm._libsvm``, after checking once what they check each time. This is the one
-module that does; measured in turn, the public path takes the forward selection about
-1.45 times as long (``benchmarks/selection.py``, the book's page *How the book runs
-fast*). scikit-learn is pinned, and ``tests/tuning/test_kernels.py`` holds its
-predictions equal to the public path's.
+module that does: the public path takes the forward selection about 1.35 times as long
+(``benchmarks/selection.py``, which runs both; the book's page *How the book runs fast*
+says what that is of the full run and of CI's). scikit-learn is pinned, and
+``tests/tuning/test_kernels.py`` holds its predictions equal to the public path's.
 """
 
 from __future__ import annotations
