@@ -121,9 +121,9 @@ def cpu_signature() -> str:
     return hashlib.sha256(f"{platform.machine()} {platform.processor()} {flags}".encode()).hexdigest()[:10]
 
 
-def environment_fingerprint() -> dict[str, str]:
+def environment_fingerprint() -> dict[str, str | None]:
     """What besides the code can change a computed number: the versions of
-    :data:`NUMERIC_PACKAGES` (those installed), Python's, and the CPU (:func:`cpu_signature`)."""
+    :data:`NUMERIC_PACKAGES` (None for one not installed), Python's, and the CPU (:func:`cpu_signature`)."""
     versions = {}
     for package in NUMERIC_PACKAGES:
         try:
