@@ -9,7 +9,9 @@ import pytest
 
 from topicutils.experiments import runner as experiments
 from topicutils.experiments.runner import Cell, ExperimentRunner, grid, paper_runner
+from topicutils.protocol.evaluate import ensemble_scores
 from topicutils.protocol.splits import PaperSplit
+from topicutils.protocol.tasks import task
 from topicutils.report.tables import class_summary, score_summary, side_by_side
 
 from conftest import synthetic_sequences, synthetic_utterances
@@ -142,6 +144,20 @@ def test_sequence_models_run_through_the_same_runner():
         {"holdout": ("global", "global", "global", "own", "own", "own"), "test": ()}
     assert results["f1_macro"].mean() > 0.6
     assert runner.columns("acoustic", "sequence")[0] == "acoustic_jitterLocal_sma3nz@00"
+
+
+def test_searched_networks_leave_the_process_for_the_disk_once_their_cells_are_cached(monkeypatch):
+    table = synthetic_utterances(signal=3.0)
+    runner = _runner(table, sequences=synthetic_sequences(table), keep_predictions=True)
+    cells = grid(["all"], ["GRU"], runner.split_indices(), tasks=("step1", "step2"))
+    runner.run(cells, progress=False)
+    assert runner._searched == {}  # nothing of the searches stays in this process
+    monkeypatch.setattr(ExperimentRunner, "search_stacked", lambda self, cells, progress=True: pytest.fail("searched again"))
+    fitted = runner.fitted(cells[1], "step2")  # read back from the disk, not searched again
+    view, X, _ = runner.task_data("all", 1, "step2", runner.cell_columns(cells[1], "step2", "sequence"))
+    rows = runner.predictions(cells[1])["step2"]["sets"]["test"]
+    scores = ensemble_scores(fitted.members, X.iloc[view.evaluate["test"]], task("step2").classes)
+    np.testing.assert_allclose(scores, rows["scores"], atol=1e-6)  # the very models that were scored
 
 
 def test_any_grouped_splitter_plugs_in():

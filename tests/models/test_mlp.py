@@ -101,11 +101,11 @@ def test_in_a_grid_search_each_fit_stops_on_its_folds_validation_rows(monkeypatc
     assert len(seen) == 6
     for train, val in search.folds_:
         for X_fit, y_fit, X_val, y_val in (d for d in seen if len(d[3]) == len(val) and (d[3] == y[val]).all()):
-            fit_rows = {tuple(r) for r in X_fit.numpy().round(5)}
-            val_rows = {tuple(r) for r in X_val.numpy().round(5)}
+            fit_rows = {tuple(r) for r in np.asarray(X_fit).round(5)}
+            val_rows = {tuple(r) for r in np.asarray(X_val).round(5)}
             assert not fit_rows & val_rows  # no duplicate on both sides
             assert len(X_fit) > len(train)  # oversampled, training side only
-    assert all(torch.is_tensor(d[0]) for d in seen)
+    assert all(isinstance(d[0], np.memmap) for d in seen)  # made arrays once per fold, waiting on disk
 
 
 @pytest.mark.parametrize("hidden", [(6,), (6, 5)])

@@ -3,7 +3,8 @@ import pandas as pd
 import pytest
 from sklearn.base import clone
 
-from topicutils.protocol.preprocessing import ParticipantScaler, make_preprocessor, preprocessing_stages
+from topicutils.data.sequences import sequence_column
+from topicutils.protocol.preprocessing import ParticipantScaler, SequenceScaler, make_preprocessor, preprocessing_stages
 
 from conftest import synthetic_utterances
 
@@ -124,3 +125,21 @@ def test_unseen_as_switches_every_scaler_of_a_fitted_pipeline_and_restores_it():
     assert [s.unseen for s in participant_scalers(pipe)] == ["own"]
     assert not np.allclose(own["x"], global_["x"])
     np.testing.assert_allclose(pipe.transform(new)["x"], own["x"])
+
+
+def test_a_clone_shares_the_rows_a_scaler_reads_and_a_fitted_sequence_scaler_keeps_only_their_statistics():
+    frame = _frame()
+    fitted, context = frame.iloc[::4], frame.drop(index=frame.index[::4])
+    scaler = ParticipantScaler(columns=["x", "noise"], context=context, unseen_rows=fitted)
+    copy = clone(scaler)
+    assert copy.context is context and copy.unseen_rows is fitted  # the same rows, read only
+    assert copy.columns == scaler.columns and copy.columns is not scaler.columns  # settings are copied, as usual
+    alone = ParticipantScaler(columns=["x", "noise"], context=context.copy(), unseen_rows=fitted.copy())
+    pd.testing.assert_frame_equal(copy.fit(fitted).transform(frame), alone.fit(fitted).transform(frame))
+    wide = pd.DataFrame({sequence_column("x", t): frame["x"].to_numpy() + t for t in range(3)}
+                        | {"participant": frame["participant"]})
+    sequences = SequenceScaler(n_steps=3, context=wide.iloc[1::2]).fit(wide.iloc[::2])
+    inner = sequences.preprocessor_.named_steps["zscore"]
+    assert inner.context is None and inner.unseen_rows is None and sequences.context is not None
+    expected = SequenceScaler(n_steps=3, context=wide.iloc[1::2]).fit(wide.iloc[::2]).transform(wide)
+    pd.testing.assert_frame_equal(clone(sequences).fit(wide.iloc[::2]).transform(wide), expected)

@@ -43,7 +43,7 @@ def test_no_session_is_on_both_sides_of_an_outer_or_inner_fold(monkeypatch):
     seen = {"inner": 0, "selection": 0}
     real_prepare, real_folds = search.FoldGridSearchCV.prepare, selection.balanced_folds
 
-    def spy_prepare(self, X, y):  # the tuning CV's folds, within a split's training rows
+    def spy_prepare(self, X, y, store=None):  # the tuning CV's folds, within a split's training rows
         for train, val in self.cv:
             inner_sessions = table["session"].to_numpy()[X.index.to_numpy()]
             assert not set(inner_sessions[train]) & set(inner_sessions[val])

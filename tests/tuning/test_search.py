@@ -5,6 +5,8 @@ changes nothing but the time."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -108,6 +110,47 @@ def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_on
     assert sorted(hidden for _, hidden in stacks) == [[4], [8]] and all(len(inputs) == 2 for inputs, _ in stacks)
     one_by_one = pd.concat([_runner(use_cache=False, grids=widths).run_cell(c) for c in cells], ignore_index=True)
     pd.testing.assert_frame_equal(together.drop(columns="fit_seconds"), one_by_one.drop(columns="fit_seconds"))
+
+
+def test_stacks_bounded_in_size_train_every_member_bit_for_bit_as_one_stack(monkeypatch):
+    runner = _runner()
+    sizes, original = [], stacked.fit_together
+
+    def stack_spy(estimators, datasets, progress=False):
+        sizes.append([d[0].nbytes + d[2].nbytes for d in datasets])
+        return original(estimators, datasets, progress)
+
+    def run():
+        pairs = [_search(runner, 0), _search(runner, 1), _search(runner, 0, "step1")]
+        return fit_searches([s for s, _, _ in pairs], [(X, y) for _, X, y in pairs]), pairs[0][1]
+
+    monkeypatch.setattr(stacked, "fit_together", stack_spy)
+    whole, X = run()
+    assert len(sizes) == 4  # two hidden sizes × two numbers of classes
+    limit = 3 * max(max(s) for s in sizes)  # three folds' rows per stack
+    monkeypatch.setattr(search_module, "STACK_BYTES", limit)
+    sizes.clear()
+    bounded, _ = run()
+    assert len(sizes) > 4 and max(sum(s) for s in sizes) <= limit
+    for one, other in zip(whole, bounded):
+        assert one.best_params_ == other.best_params_
+        for a, b in zip(one.best_estimators_, other.best_estimators_):
+            np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
+
+
+def test_the_rows_of_a_stacked_search_wait_on_disk_and_go_with_it(monkeypatch, tmp_path):
+    monkeypatch.setenv("TOPICUTILS_CACHE", str(tmp_path))
+    seen, original = [], stacked.fit_together
+
+    def stack_spy(estimators, datasets, progress=False):
+        seen.extend((type(d[0]), Path(d[0].filename).parent) for d in datasets)
+        return original(estimators, datasets, progress)
+
+    monkeypatch.setattr(stacked, "fit_together", stack_spy)
+    search, X, y = _search(_runner())
+    search.fit(X, y)
+    assert seen and {kind for kind, _ in seen} == {np.memmap}
+    assert {folder.parent for _, folder in seen} == {tmp_path} and not any(folder.exists() for _, folder in seen)
 
 
 @pytest.mark.parametrize("name", ["DT", "RF", "SVM"])

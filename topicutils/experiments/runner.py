@@ -425,12 +425,28 @@ class ExperimentRunner:
         score): fitted once, then read back, from this process or from the disk cache."""
         key = (replace(cell, tasks=(task_name,)), task_name)
         if key not in self._fitted:
-            path = self._cache_path("fitted", asdict(key[0]) | {"task": task_name}).with_suffix(".joblib")
-            self._fitted[key] = self._once(
-                path, lambda p: Fitted(*joblib.load(p)),  # written by this code, in this cache only
-                lambda: self._fit(model(cell.model), cell, task_name),
-                lambda p, value: atomic_write(p, lambda partial: joblib.dump(tuple(value), partial)))
+            self._fitted[key] = self._once(self._fitted_path(cell, task_name), _load_fitted,
+                                           lambda: self._fit(model(cell.model), cell, task_name), _dump_fitted)
         return self._fitted[key]
+
+    def _fitted_path(self, cell: Cell, task_name: str) -> Path:
+        """Where the model of a cell fitted for one task is kept."""
+        return self._cache_path("fitted", asdict(replace(cell, tasks=(task_name,))) | {"task": task_name}).with_suffix(".joblib")
+
+    def _release(self, cells: list[Cell]) -> None:
+        """Let go of the torch networks searched for ``cells``, once their results and
+        predictions are cached: each fitted model is kept on disk (:meth:`fitted` reads it
+        back), not in this process, so a study's memory does not grow with its splits.
+        Without the disk cache they stay, as nothing else would keep them."""
+        if not self.use_cache:
+            return
+        for cell in cells:
+            for task_name in cell.tasks:
+                searched = self._searched.pop((cell, task_name), None)
+                path = self._fitted_path(cell, task_name)
+                if searched is not None and not path.is_file():
+                    search = searched[0]
+                    _dump_fitted(path, Fitted(search.best_estimators_, search.best_params_, float(search.best_score_)))
 
     def _fit(self, spec: ModelSpec, cell: Cell, task_name: str) -> Fitted:
         """Fit a model for one task (see :meth:`fitted`)."""
@@ -463,20 +479,26 @@ class ExperimentRunner:
         their fits together (:func:`topicutils.tuning.search.fit_searches`); :meth:`fitted`
         then reads the results. The fits of all cells with one model and group share stacks
         (whatever their feature sets), so passing the cells of every seed at once is fastest."""
-        searches, data, keys = [], [], []
+        searches, keys = [], []
         for cell in cells:
             spec = model(cell.model)
             for task_name in (t for t in cell.tasks if t in spec.tasks):
                 columns = self.cell_columns(cell, task_name, spec.inputs)
-                view, X, y = self.task_data(cell.group, cell.split, task_name, columns)
+                view, X, _ = self.task_data(cell.group, cell.split, task_name, columns)
                 pipe = self.pipeline(spec, columns, self.balance_feature(cell, task_name) if spec.balance else None,
                                      view.seed, self.scaling(cell.group, cell.split, task_name, X))
                 folds = self.inner_folds(cell.group, cell.split, task_name)
                 searches.append(FoldGridSearchCV(pipe, self.param_grid(spec), cv=folds))
-                data.append((X.iloc[view.train], y.iloc[view.train].astype(str)))
                 keys.append((cell, task_name))
+
+        def training_rows():  # built again search by search: every split's rows are not held at once
+            for cell, task_name in keys:
+                view, X, y = self.task_data(cell.group, cell.split, task_name,
+                                            self.cell_columns(cell, task_name, model(cell.model).inputs))
+                yield X.iloc[view.train], y.iloc[view.train].astype(str)
+
         start = time.perf_counter()
-        fit_searches(searches, data, n_jobs=self.n_jobs, progress=progress)
+        fit_searches(searches, training_rows(), n_jobs=self.n_jobs, progress=progress)
         share = (time.perf_counter() - start) / max(len(keys), 1)  # wall time, shared out evenly
         self._searched.update({key: (search, share) for key, search in zip(keys, searches)})
 
@@ -597,6 +619,7 @@ class ExperimentRunner:
                     if batch:
                         self.search_stacked(batch, progress=False)
                     finished.update({c: self.run_cell(c, "both") for c in batch})  # cached at once: a stopped run keeps it
+                    self._release(batch)
             remote, shipped = classic, self.worker()
             shipped._sequences = None  # classic cells do not read the sequences: do not copy them to every process
         else:
@@ -637,6 +660,14 @@ class ExperimentRunner:
     def __getstate__(self) -> dict:
         # what a worker needs: not the fitted searches of this process, nor the cluster's client
         return {**self.__dict__, "_searched": {}, "_fitted": {}, "client": None}
+
+
+def _load_fitted(path: Path) -> Fitted:
+    return Fitted(*joblib.load(path))  # written by this code, in this cache only
+
+
+def _dump_fitted(path: Path, value: Fitted) -> None:
+    atomic_write(path, lambda partial: joblib.dump(tuple(value), partial))
 
 
 def _chain(step1: dict, step2: dict) -> dict:

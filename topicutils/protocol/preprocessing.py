@@ -14,7 +14,9 @@ runner's default.
 A participant's statistics may also draw on label-free ``context`` rows: for step 2, whose
 training rows are only a participant's *appropriate*/*needed* utterances, the runner passes
 the split's other training rows, so that a participant is centred on all their speech in
-the training set (never on an evaluated row).
+the training set (never on an evaluated row). These rows are data, not settings: a clone
+of a scaler (one per CV fold and grid setting) shares them with the scaler it was cloned
+from rather than copying them (:class:`RowsShared`), since no scaler changes them.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from contextlib import contextmanager
 import numpy as np
 import pandas as pd
 from imblearn.pipeline import Pipeline
-from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.impute import SimpleImputer
 from sklearn.preprocessing import MinMaxScaler
 from sklearn.utils.validation import check_is_fitted
@@ -39,7 +41,21 @@ def _take(stats: pd.DataFrame, at: np.ndarray) -> np.ndarray:
     return out
 
 
-class ParticipantScaler(TransformerMixin, BaseEstimator):
+class RowsShared:
+    """Mixin for the scalers whose ``context`` and ``unseen_rows`` are tables of rows: a
+    clone takes the same tables, not copies (scikit-learn's :func:`~sklearn.base.clone`
+    copies every parameter that is not an estimator). A grid search clones a scaler for
+    every fold, so copies of a step-2 split's context rows would be kept five or six times
+    per fitted model; the scalers only read them."""
+
+    _shared = ("context", "unseen_rows")
+
+    def __sklearn_clone__(self):
+        params = self.get_params(deep=False)
+        return type(self)(**{k: v if k in self._shared else clone(v, safe=False) for k, v in params.items()})
+
+
+class ParticipantScaler(RowsShared, TransformerMixin, BaseEstimator):
     """Z-score each feature per participant, with statistics learnt from training rows.
 
     Parameters
@@ -215,7 +231,7 @@ def unseen_as(estimator, unseen: str):
             scaler.unseen = value
 
 
-class SequenceScaler(TransformerMixin, BaseEstimator):
+class SequenceScaler(RowsShared, TransformerMixin, BaseEstimator):
     """The paper's preprocessing for sequences: per-participant z-score, imputation and
     min–max to [−1, 1] of each signal, with statistics pooled over the time steps (so the
     shape of a signal over the 4 s survives), fitted on training rows only.
@@ -223,7 +239,7 @@ class SequenceScaler(TransformerMixin, BaseEstimator):
     Works on a wide table of ``signal@step`` columns plus ``group``; other columns (e.g.
     an aggregated feature the balancing needs) are passed through unchanged. ``context``
     and ``unseen_rows`` are wide rows, as :class:`topicutils.protocol.preprocessing.ParticipantScaler`
-    takes them.
+    takes them; once fitted, the scaler keeps their statistics, not their rows reshaped.
     """
 
     def __init__(self, n_steps: int = 17, group: str = "participant", unseen: str = "own",
@@ -250,6 +266,8 @@ class SequenceScaler(TransformerMixin, BaseEstimator):
                  for name, rows in (("context", self.context), ("unseen_rows", self.unseen_rows))}
         self.preprocessor_ = make_preprocessor(self.signals_, unseen=self.unseen, min_std=self.min_std, **extra)
         self.preprocessor_.fit(self._long(X))
+        # the statistics are learnt: the reshaped copies of the rows are not kept with them
+        self.preprocessor_.set_params(zscore__context=None, zscore__unseen_rows=None)
         return self
 
     def transform(self, X) -> pd.DataFrame:

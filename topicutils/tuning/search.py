@@ -13,7 +13,11 @@ fold models. The fits themselves are trained as cheaply as each kind of model al
 (:func:`fit_searches`, which also pools the fits of several searches):
 
 - the torch networks (LSTM, GRU, MLP), many at once as stacked networks
-  (:func:`topicutils.models.nn.stacked.fit_together`), each stopped early on its validation fold;
+  (:func:`topicutils.models.nn.stacked.fit_together`), each stopped early on its validation fold.
+  A stack trains on at most :data:`STACK_BYTES` of rows; the fits beyond go to further stacks
+  (a member learns bit for bit as in any stack of its width), and the folds' rows wait on
+  disk, memory-mapped, for the process that trains them, so that neither this process nor
+  a worker holds every split's rows at once;
 - random forests once per fold and setting of the other parameters, at the grid's largest
   ``n_estimators`` and ``max_depth``, the other forests cut from that one
   (:mod:`topicutils.tuning.forests`: the first k trees, and every tree cut at a depth);
@@ -28,7 +32,10 @@ in depth: they are forests of their setting, not the very ones scikit-learn fits
 
 from __future__ import annotations
 
+import tempfile
 from collections import defaultdict
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -39,7 +46,12 @@ from sklearn.model_selection import ParameterGrid, check_cv
 from topicutils.protocol.evaluate import macro_f1
 from topicutils.tuning.forests import fit_forests, shares_depths
 from topicutils.tuning.kernels import KernelFit, fit_svms, precomputable
+from topicutils.utils.paths import cache_dir
 from topicutils.utils.profiling import timed
+
+#: The most rows, in bytes of their inputs (training and validation), that one stack of torch
+#: networks trains on (:func:`fit_searches` deals the fits beyond into further stacks).
+STACK_BYTES = 192 * 2**20
 
 
 def _fit_steps(steps, X, y):
@@ -79,9 +91,11 @@ class FoldGridSearchCV(BaseEstimator):
         self.n_jobs = n_jobs
         self.progress = progress
 
-    def prepare(self, X, y) -> list[tuple]:
+    def prepare(self, X, y, store=None) -> list[tuple]:
         """Fit the preprocessing of every fold and return the fits to train, as
-        ``(estimator, (X, y, X_val, y_val))`` pairs (one data tuple shared per fold)."""
+        ``(estimator, (X, y, X_val, y_val))`` pairs (one data tuple shared per fold).
+        ``store``, if given, takes a network's rows (an array) and returns where they wait
+        until they are trained on (e.g. a memory-mapped copy on disk)."""
         name, final = self.estimator.steps[-1]
         self.settings_ = list(ParameterGrid(self.param_grid))
         for key in {k for s in self.settings_ for k in s}:
@@ -96,6 +110,8 @@ class FoldGridSearchCV(BaseEstimator):
             X_val = _transform_steps(steps, X.iloc[val])
             if stackable:  # as tensors once per fold, not once per fit
                 X_fit, X_val = final._inputs(X_fit), final._inputs(X_val)
+                if store is not None:
+                    X_fit, X_val = store(X_fit.numpy()), store(X_val.numpy())
             data = (X_fit, np.asarray(y_fit), X_val, y[val])
             jobs += [(clone(final).set_params(**{k.split("__", 1)[1]: v for k, v in s.items()}), data)
                      for s in self.settings_]
@@ -189,29 +205,72 @@ def _trainings(jobs) -> list[tuple]:
             return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
         return rows
 
-    units = [(key[0], members, cost(key[0], members)) for key, members in groups.items()]
+    units = [(key[0], part, cost(key[0], part)) for key, members in groups.items()
+             for part in (_bounded(jobs, members) if key[0] is fit_stacked else [members])]
     return sorted(units, key=lambda unit: unit[2], reverse=True)  # longest first, so the processes end together
 
 
+def _bounded(jobs, members, limit: int | None = None) -> list[list[int]]:
+    """The fits of one stack dealt, in order, into stacks whose rows (training and
+    validation inputs) add up to at most ``limit`` bytes (default :data:`STACK_BYTES`),
+    each holding at least one fit."""
+    limit = STACK_BYTES if limit is None else limit
+    parts, size = [[]], 0
+    for j in members:
+        rows = jobs[j][1][0].nbytes + jobs[j][1][2].nbytes
+        if parts[-1] and size + rows > limit:
+            parts.append([])
+            size = 0
+        parts[-1].append(j)
+        size += rows
+    return parts
+
+
+@contextmanager
+def spilled(wanted: bool = True):
+    """A ``store`` for :meth:`FoldGridSearchCV.prepare` while the block runs: each array is
+    written to a temporary folder of the cache and given back memory-mapped, copy on write,
+    so that it takes memory only in the process that trains on it (joblib hands a worker the
+    file, not the values). The folder goes with the block. None where not ``wanted``."""
+    if not wanted:
+        yield None
+        return
+    with tempfile.TemporaryDirectory(prefix="rows-", dir=cache_dir()) as folder:
+        count = iter(range(1 << 62))
+
+        def store(values: np.ndarray) -> np.ndarray:
+            path = Path(folder) / f"{next(count)}.npy"
+            np.save(path, values)
+            return np.load(path, mmap_mode="c")
+
+        yield store
+
+
 def fit_searches(searches, data, n_jobs=None, progress: bool = False):
-    """Run several :class:`FoldGridSearchCV` (``data[k]`` = ``(X, y)`` of ``searches[k]``),
-    training all their fits together, the units of training spread over ``n_jobs``
-    processes. Returns the searches, fitted."""
-    jobs, owners = [], []
-    for k, (search, (X, y)) in enumerate(zip(searches, data)):
-        prepared = search.prepare(X, y)
-        jobs += prepared
-        owners += [k] * len(prepared)
-    units = _trainings(jobs)
-    model = type(jobs[0][0]).__name__ if jobs else ""
-    with timed("grid search fits", model=model, fits=len(jobs)):  # with the refits of kernel fits' fold models
-        trained = Parallel(n_jobs=n_jobs)(
-            delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
-            for function, members, _ in units)
-        fitted = [None] * len(jobs)
-        for (_, members, _), estimators in zip(units, trained):
-            for j, estimator in zip(members, estimators):
-                fitted[j] = estimator
-        for k, search in enumerate(searches):
-            search.finish([f for f, owner in zip(fitted, owners) if owner == k])
+    """Run several :class:`FoldGridSearchCV` (``data[k]`` = ``(X, y)`` of ``searches[k]``;
+    ``data`` may be an iterator, read one search at a time), training all their fits
+    together, the units of training spread over ``n_jobs`` processes. Returns the
+    searches, fitted."""
+    searches = list(searches)
+    stackable = any(hasattr(s.estimator.steps[-1][1], "_new_stack") for s in searches)
+    with spilled(stackable) as store:
+        jobs, owners = [], []
+        for k, (search, (X, y)) in enumerate(zip(searches, data)):
+            prepared = search.prepare(X, y, store)
+            jobs += prepared
+            owners += [k] * len(prepared)
+            del X, y  # the next search's rows may take their place
+        units = _trainings(jobs)
+        model = type(jobs[0][0]).__name__ if jobs else ""
+        with timed("grid search fits", model=model, fits=len(jobs)):  # with the refits of kernel fits' fold models
+            trained = Parallel(n_jobs=n_jobs)(
+                delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
+                for function, members, _ in units)
+            fitted = [None] * len(jobs)
+            for (_, members, _), estimators in zip(units, trained):
+                for j, estimator in zip(members, estimators):
+                    fitted[j] = estimator
+            del jobs, trained
+            for k, search in enumerate(searches):
+                search.finish([f for f, owner in zip(fitted, owners) if owner == k])
     return searches
