@@ -89,9 +89,9 @@ def test_in_a_grid_search_each_fit_stops_on_its_folds_validation_rows(monkeypatc
     seen = []
     original = stacked.fit_together  # what search.fit_stacked calls
 
-    def spy(estimators, datasets, progress=False):
+    def spy(estimators, datasets, progress=False, n_inputs=None):
         seen.extend(datasets)
-        return original(estimators, datasets, progress)
+        return original(estimators, datasets, progress, n_inputs)
 
     monkeypatch.setattr(stacked, "fit_together", spy)
     pipe = Pipeline([("balance", RandomOverSampler(random_state=0)),

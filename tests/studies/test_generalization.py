@@ -3,11 +3,14 @@ predictions kept and chained, the operating threshold chosen without the held-ou
 
 from __future__ import annotations
 
+import gc
 import json
+import tracemalloc
 
 import numpy as np
 import pandas as pd
 import pytest
+from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.model_selection import LeaveOneGroupOut
 
 from topicutils.experiments.runner import TWO_STEP, ExperimentRunner, grid
@@ -28,7 +31,7 @@ from topicutils.studies.operating import change_precision, cost_threshold, opera
 from topicutils.studies.sessionwise import pooled_scores, row_metrics, session_scores
 from topicutils.tuning import search, selection
 
-from conftest import synthetic_utterances
+from conftest import synthetic_sequences, synthetic_utterances
 
 
 def _runner(table, **settings) -> ExperimentRunner:
@@ -234,3 +237,33 @@ def test_resampling_before_the_folds_flatters_the_cv_on_shuffled_labels():
     assert [resampled_before_folds_cv(runner, c, "step1", params=json.loads(chosen[c.split])) for c in cells] == leaky
     with pytest.raises(ValueError, match="resampled models"):
         resampled_before_folds_cv(runner, grid(["all"], ["LR"], [0], tasks=("step1",))[0], "step1")
+
+
+def _kept_by_a_study(runner_of, splits) -> int:
+    """Bytes of Python and NumPy memory (tracemalloc) still held by a runner and its study,
+    once a session-wise study of a torch network on the held-out sessions ``splits`` has run."""
+    gc.collect()
+    before = tracemalloc.get_traced_memory()[0]
+    runner = runner_of()
+    study = run_study(runner, ["GRU"], splits, tasks=("step1", "step2"), rule=None)
+    gc.collect()
+    kept = tracemalloc.get_traced_memory()[0] - before
+    del runner, study
+    return kept
+
+
+def test_what_a_study_keeps_grows_by_its_predictions_per_held_out_session_not_by_its_models():
+    table = synthetic_utterances(n_sessions=6, per_session=40, signal=3.0)
+    grids = {"GRU": {"hidden_size": [4], "batch_size": [32], "max_epochs": [2]}}
+    runner_of = lambda: _runner(table, sequences=synthetic_sequences(table), selector=LinearDiscriminantAnalysis(),
+                                grids=grids)
+    _kept_by_a_study(runner_of, [5])  # the first study imports and caches what any would: not traced
+    tracemalloc.start()
+    try:
+        one, two = _kept_by_a_study(runner_of, [0]), _kept_by_a_study(runner_of, [1, 2])
+    finally:
+        tracemalloc.stop()
+    # a held-out session's share of the study's tables (its rows' scores, held out and out of fold) is some
+    # 0.03 MB; the fitted searches held in memory, with their folds' scalers and their copies of the rows,
+    # kept some 9 MB more per session
+    assert two - one < 1.5e6, f"{(two - one) / 1e6:.1f} MB more kept for one more held-out session"

@@ -32,9 +32,9 @@ def _runner(**settings):
                             n_jobs=1, sequences=synthetic_sequences(table), **settings)
 
 
-def _search(runner, split=0, task="three_class", param_grid=GRID):
+def _search(runner, split=0, task="three_class", param_grid=GRID, features="all"):
     """An unfitted search as the runner builds it, and its training rows."""
-    cell = Cell("all", split, "GRU", (task,))
+    cell = Cell("all", split, "GRU", (task,), features)
     columns = runner.cell_columns(cell, task, "sequence")
     view, X, y = runner.task_data("all", split, task, columns)
     pipe = runner.pipeline(model("GRU"), columns, runner.balance_feature(cell, task), view.seed)
@@ -95,9 +95,9 @@ def test_the_runner_trains_every_split_and_feature_set_of_a_sequence_model_at_on
         calls.append(len(searches))
         return original(searches, data, **kwargs)
 
-    def stack_spy(estimators, datasets, progress=False):
+    def stack_spy(estimators, datasets, progress=False, n_inputs=None):
         stacks.append((sorted({d[0].shape[-1] for d in datasets}), sorted({e.hidden_size for e in estimators})))
-        return original_stack(estimators, datasets, progress)
+        return original_stack(estimators, datasets, progress, n_inputs)
 
     monkeypatch.setattr("topicutils.experiments.runner.fit_searches", spy)
     monkeypatch.setattr("topicutils.models.nn.stacked.fit_together", stack_spy)  # what search.fit_stacked calls
@@ -116,12 +116,13 @@ def test_stacks_bounded_in_size_train_every_member_bit_for_bit_as_one_stack(monk
     runner = _runner()
     sizes, original = [], stacked.fit_together
 
-    def stack_spy(estimators, datasets, progress=False):
+    def stack_spy(estimators, datasets, progress=False, n_inputs=None):
         sizes.append([d[0].nbytes + d[2].nbytes for d in datasets])
-        return original(estimators, datasets, progress)
+        return original(estimators, datasets, progress, n_inputs)
 
-    def run():
-        pairs = [_search(runner, 0), _search(runner, 1), _search(runner, 0, "step1")]
+    def run():  # feature sets of different widths in one stack, as chapter 07 trains them
+        pairs = [_search(runner, 0), _search(runner, 1, features="acoustic"), _search(runner, 0, "step1"),
+                 _search(runner, 0, features="kinect"), _search(runner, 1, "step1", features="kinect")]
         return fit_searches([s for s, _, _ in pairs], [(X, y) for _, X, y in pairs]), pairs[0][1]
 
     monkeypatch.setattr(stacked, "fit_together", stack_spy)
@@ -134,6 +135,7 @@ def test_stacks_bounded_in_size_train_every_member_bit_for_bit_as_one_stack(monk
     assert len(sizes) > 4 and max(sum(s) for s in sizes) <= limit
     for one, other in zip(whole, bounded):
         assert one.best_params_ == other.best_params_
+        np.testing.assert_array_equal(one.cv_results_["mean_test_score"], other.cv_results_["mean_test_score"])
         for a, b in zip(one.best_estimators_, other.best_estimators_):
             np.testing.assert_array_equal(a.predict_proba(X), b.predict_proba(X))
 
@@ -142,9 +144,9 @@ def test_the_rows_of_a_stacked_search_wait_on_disk_and_go_with_it(monkeypatch, t
     monkeypatch.setenv("TOPICUTILS_CACHE", str(tmp_path))
     seen, original = [], stacked.fit_together
 
-    def stack_spy(estimators, datasets, progress=False):
+    def stack_spy(estimators, datasets, progress=False, n_inputs=None):
         seen.extend((type(d[0]), Path(d[0].filename).parent) for d in datasets)
-        return original(estimators, datasets, progress)
+        return original(estimators, datasets, progress, n_inputs)
 
     monkeypatch.setattr(stacked, "fit_together", stack_spy)
     search, X, y = _search(_runner())

@@ -687,7 +687,9 @@ def _run_batch(runner: ExperimentRunner, cells: list[Cell]) -> list[pd.DataFrame
         todo = [c for c in cells if not worker._done(c)]
         if todo:
             worker.search_stacked(todo, progress=False)
-        return [worker.run_cell(c, "both") for c in cells]
+        tables = [worker.run_cell(c, "both") for c in cells]
+        worker._release(todo)  # the fitted networks to the cache, which the caller shares
+        return tables
 
 
 def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> list[Cell]:

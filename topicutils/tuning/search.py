@@ -15,7 +15,8 @@ fold models. The fits themselves are trained as cheaply as each kind of model al
 - the torch networks (LSTM, GRU, MLP), many at once as stacked networks
   (:func:`topicutils.models.nn.stacked.fit_together`), each stopped early on its validation fold.
   A stack trains on at most :data:`STACK_BYTES` of rows; the fits beyond go to further stacks
-  (a member learns bit for bit as in any stack of its width), and the folds' rows wait on
+  of the same widths (a member learns bit for bit as in any stack of its hidden size and
+  width of inputs, whatever the other members), and the folds' rows wait on
   disk, memory-mapped, for the process that trains them, so that neither this process nor
   a worker holds every split's rows at once;
 - random forests once per fold and setting of the other parameters, at the grid's largest
@@ -163,13 +164,14 @@ def _fold_model(fitted, data):
     return clone(fitted.svm).fit(*data) if isinstance(fitted, KernelFit) else fitted
 
 
-def fit_stacked(estimators, datasets, progress: bool = False):
+def fit_stacked(estimators, datasets, progress: bool = False, n_inputs: int | None = None):
     """Fit torch networks of one kind and setting together, as one stacked network
-    (:func:`topicutils.models.nn.stacked.fit_together`). torch is imported here, where a network is
-    trained, so that a process fitting other models starts without it."""
+    (:func:`topicutils.models.nn.stacked.fit_together`, at a width of ``n_inputs`` inputs
+    at least). torch is imported here, where a network is trained, so that a process
+    fitting other models starts without it."""
     from topicutils.models.nn.stacked import fit_together
 
-    return fit_together(estimators, datasets, progress)
+    return fit_together(estimators, datasets, progress, n_inputs)
 
 
 def fit_each(estimators, datasets, progress: bool = False):
@@ -178,7 +180,7 @@ def fit_each(estimators, datasets, progress: bool = False):
 
 
 def _trainings(jobs) -> list[tuple]:
-    """Group the fits into units of training: ``(function, job indices, cost)``."""
+    """Group the fits into units of training: ``(function, job indices, cost, keywords)``."""
     groups = defaultdict(list)
     for j, (estimator, data) in enumerate(jobs):
         if hasattr(estimator, "_new_stack"):
@@ -205,8 +207,13 @@ def _trainings(jobs) -> list[tuple]:
             return rows / len(members) * max(jobs[j][0].n_estimators for j in members)
         return rows
 
-    units = [(key[0], part, cost(key[0], part)) for key, members in groups.items()
-             for part in (_bounded(jobs, members) if key[0] is fit_stacked else [members])]
+    units = []
+    for key, members in groups.items():
+        if key[0] is fit_stacked:  # each part at the width of the whole stack's inputs
+            width = {"n_inputs": max(jobs[j][1][0].shape[-1] for j in members)}
+            units += [(fit_stacked, part, cost(fit_stacked, part), width) for part in _bounded(jobs, members)]
+        else:
+            units.append((key[0], members, cost(key[0], members), {}))
     return sorted(units, key=lambda unit: unit[2], reverse=True)  # longest first, so the processes end together
 
 
@@ -264,10 +271,10 @@ def fit_searches(searches, data, n_jobs=None, progress: bool = False):
         model = type(jobs[0][0]).__name__ if jobs else ""
         with timed("grid search fits", model=model, fits=len(jobs)):  # with the refits of kernel fits' fold models
             trained = Parallel(n_jobs=n_jobs)(
-                delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress)
-                for function, members, _ in units)
+                delayed(function)([jobs[j][0] for j in members], [jobs[j][1] for j in members], progress, **keywords)
+                for function, members, _, keywords in units)
             fitted = [None] * len(jobs)
-            for (_, members, _), estimators in zip(units, trained):
+            for (_, members, _, _), estimators in zip(units, trained):
                 for j, estimator in zip(members, estimators):
                     fitted[j] = estimator
             del jobs, trained

@@ -155,8 +155,8 @@ class StackableMLPClassifier(StackableClassifier):
         return 0.0, 0.0, 0
 
     @staticmethod
-    def _new_stack(estimators, widths, n_classes: int, generators) -> MLPStack:
-        return MLPStack(max(widths), estimators[0].hidden_layer_sizes, n_classes, [e.alpha for e in estimators],
+    def _new_stack(estimators, widths, n_classes: int, generators, n_inputs: int) -> MLPStack:
+        return MLPStack(n_inputs, estimators[0].hidden_layer_sizes, n_classes, [e.alpha for e in estimators],
                         generators, widths)
 
     def _keep(self, member: MLPStack, n_inputs: int, n_classes: int) -> None:

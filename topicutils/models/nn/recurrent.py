@@ -401,8 +401,8 @@ class RecurrentClassifier(StackableClassifier):
         return self.dropout, self.recurrent_dropout, self.hidden_size
 
     @staticmethod
-    def _new_stack(estimators, widths, n_classes: int, generators) -> RecurrentStack:
-        return RecurrentStack(max(widths), [e.hidden_size for e in estimators], n_classes, estimators[0].cell,
+    def _new_stack(estimators, widths, n_classes: int, generators, n_inputs: int) -> RecurrentStack:
+        return RecurrentStack(n_inputs, [e.hidden_size for e in estimators], n_classes, estimators[0].cell,
                               generators, widths)
 
     def _keep(self, member: RecurrentStack, n_inputs: int, n_classes: int) -> None:

@@ -7,7 +7,7 @@ optimiser state and early stopping on its own validation rows, so that it learns
 would alone. The estimators it trains (:class:`topicutils.models.nn.recurrent.RecurrentClassifier`,
 :class:`topicutils.models.nn.mlp.StackableMLPClassifier`) say how through a few hooks:
 ``_inputs(X)`` (rows as a tensor), ``_new_stack(estimators, widths, n_classes,
-generators)`` (a module over inputs as wide as the widest member's, each member initialised
+generators, n_inputs)`` (a module over ``n_inputs`` inputs, at least the widest member's, each member initialised
 at its own ``widths[k]``, whose ``forward(x, input_mask, state_mask, members)`` returns
 logits (members, batch, classes), with ``member(k)`` at its own width and ``width``), ``_dropout()``
 (input rate, state rate, state units), ``_stack_key()`` (what members must share) and
@@ -177,9 +177,11 @@ def fit_alone(estimator, X, y, validation_data=None):
     return fit_together([estimator], [(X, y, *validation_data)])[0]
 
 
-def fit_together(estimators, datasets, progress: bool = False):
+def fit_together(estimators, datasets, progress: bool = False, n_inputs: int | None = None):
     """Fit several stackable estimators at once, each on its own data, as one stacked
-    network; return the estimators, fitted.
+    network; return the estimators, fitted. ``n_inputs``: the stack's width of inputs, if
+    wider than its widest member's (the part of a larger stack trains at that one's width,
+    so that each member learns bit for bit as it would there).
 
     ``datasets[k]`` is ``(X, y, X_val, y_val)`` for ``estimators[k]``. Each member keeps
     its own settings (sizes, dropout, learning rate, epochs, patience, seed), inputs,
@@ -216,9 +218,9 @@ def fit_together(estimators, datasets, progress: bool = False):
     if len(n_classes) != 1 or any(v.shape[-1] != w for v, w in zip(val_x, widths)):
         raise ValueError("estimators fitted together must see the same number of classes, and each its "
                          "own number of inputs in its training and validation rows")
-    n_classes, n_inputs = n_classes.pop(), max(widths)
+    n_classes, n_inputs = n_classes.pop(), max(widths + [n_inputs or 0])
     train_x, val_x = _widened(train_x, n_inputs), _widened(val_x, n_inputs)
-    stack = type(first)._new_stack(estimators, widths, n_classes, generators)
+    stack = type(first)._new_stack(estimators, widths, n_classes, generators, n_inputs)
     optimiser = _MaskedAdam(stack.parameters(), torch.tensor([float(e.learning_rate) for e in estimators]))
 
     offsets = np.cumsum([0] + [len(x) for x in train_x])
