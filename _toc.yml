@@ -24,3 +24,4 @@ parts:
   - caption: About this book
     chapters:
       - file: book/performance
+      - file: book/memory

@@ -33,6 +33,7 @@ in depth: they are forests of their setting, not the very ones scikit-learn fits
 
 from __future__ import annotations
 
+import itertools
 import tempfile
 from collections import defaultdict
 from contextlib import contextmanager
@@ -243,7 +244,7 @@ def spilled(wanted: bool = True):
         yield None
         return
     with tempfile.TemporaryDirectory(prefix="rows-", dir=cache_dir()) as folder:
-        count = iter(range(1 << 62))
+        count = itertools.count()
 
         def store(values: np.ndarray) -> np.ndarray:
             path = Path(folder) / f"{next(count)}.npy"
