@@ -218,15 +218,13 @@ def _trainings(jobs) -> list[tuple]:
     return sorted(units, key=lambda unit: unit[2], reverse=True)  # longest first, so the processes end together
 
 
-def _bounded(jobs, members, limit: int | None = None) -> list[list[int]]:
+def _bounded(jobs, members) -> list[list[int]]:
     """The fits of one stack dealt, in order, into stacks whose rows (training and
-    validation inputs) add up to at most ``limit`` bytes (default :data:`STACK_BYTES`),
-    each holding at least one fit."""
-    limit = STACK_BYTES if limit is None else limit
+    validation inputs) add up to at most :data:`STACK_BYTES`, each holding at least one fit."""
     parts, size = [[]], 0
     for j in members:
         rows = jobs[j][1][0].nbytes + jobs[j][1][2].nbytes
-        if parts[-1] and size + rows > limit:
+        if parts[-1] and size + rows > STACK_BYTES:
             parts.append([])
             size = 0
         parts[-1].append(j)
