@@ -21,6 +21,7 @@ parts:
       - file: book/notebooks/09_generalization
       - file: book/notebooks/10_moderator
       - file: book/notebooks/11_extraction
+      - file: book/notebooks/12_what_the_robot_knows
   - caption: About this book
     chapters:
       - file: book/performance

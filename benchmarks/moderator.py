@@ -3,9 +3,10 @@ out, online normalisation included), per backend, and the load time of its file.
 
     python benchmarks/moderator.py            # writes benchmarks/results/moderator.json
 
-Two moderators (the default model on the aggregated features, ``DEFAULT_MODEL``, and a
-GRU on the 4 Hz sequences, step 1, with their full grids as ``python -m topicutils train``
-fits them, the quick grids with ``--quick``) are trained on every session but one; that
+Three moderators (the default model on the aggregated features, ``DEFAULT_MODEL``, the
+same with the discussion's state, whose decisions keep the state too, and a GRU on the 4 Hz
+sequences, step 1, with their full grids as ``python -m topicutils train`` fits them, the
+quick grids with ``--quick``) are trained on every session but one; that
 session's utterances are decided one at a time, ``--repeats`` times after one untimed
 pass (a robot's process is warm after its first decisions), with the model's own library
 (scikit-learn, PyTorch) and with ONNX Runtime, on one thread. The GRU
@@ -81,6 +82,7 @@ def main() -> None:
     torch.set_num_threads(1)
     from topicutils.data.dataset import PAPER_VARIANT, load_utterances
     from topicutils.data.sequences import load_sequences, wide_sequences
+    from topicutils.data.state import load_with_state
     from topicutils.robot.moderator import DEFAULT_MODEL, Moderator, train_moderator
     from topicutils.robot.sequence_moderator import SequenceModerator, sequence_utterance, train_sequence_moderator
     from topicutils.utils.paths import PROJECT_ROOT
@@ -96,6 +98,9 @@ def main() -> None:
     participants = session["participant"].unique()
     report = dict(**provenance(PROJECT_ROOT), held_out=HELD_OUT, grids="quick" if args.quick else "full", models={})
     forest = train_moderator(utterances, model=DEFAULT_MODEL, sessions=others, quick=args.quick, n_jobs=2)
+    with_state = load_with_state(**PAPER_VARIANT)
+    knows = train_moderator(with_state, model=DEFAULT_MODEL, features="all+state", sessions=others, quick=args.quick,
+                            n_jobs=2)
     sequences = load_sequences(utterances)
     wide = wide_sequences(sequences.values, sequences.signals, index=utterances.index)
     complete = sequences.complete
@@ -104,6 +109,10 @@ def main() -> None:
     report["pinned_core"] = _pin_to_one_core()  # after the training, which may use every core
     report["models"][DEFAULT_MODEL] = _measure(forest, Moderator.load, ".skops", [r.to_dict() for _, r in session.iterrows()],
                                                participants, args.repeats)
+    stated = with_state.loc[session.index]
+    report["models"][f"{DEFAULT_MODEL} with the state"] = _measure(knows, Moderator.load, ".skops",
+                                                                  [r.to_dict() for _, r in stated.iterrows()],
+                                                                  participants, args.repeats)
     rows = [sequence_utterance(row, wide.loc[i]) for i, row in session.iterrows() if complete[i]]
     report["models"]["GRU"] = _measure(gru, SequenceModerator.load, ".zip", rows, participants, args.repeats)
     RESULTS.mkdir(exist_ok=True)

@@ -2,6 +2,7 @@
 with JSON lines, as a robot's process (a ROS node, say) would.
 
     python -m topicutils train --out moderator.skops --exclude 2022-06-29_08-18-34
+    python -m topicutils train --out knows.skops --features all+state --delay 2
     python -m topicutils replay 2022-06-29_08-18-34 --model moderator.skops --plot replay.png
     python -m topicutils decide --model moderator.skops --participants p1 p2 < utterances.jsonl
     python -m topicutils extract recordings/lab-01 --out lab-data
@@ -11,9 +12,12 @@ with JSON lines, as a robot's process (a ROS node, say) would.
 export: :mod:`topicutils.extraction.extract`) into one session of the dataset's schema.
 
 ``decide`` reads one JSON object per line: an utterance (its features, ``participant``,
-``amount_speech``, ``duration_pause``), or ``{"discussion": [ids]}`` to begin a discussion. It
-writes one JSON object per line: the decision, or ``{"error": …, "line": n}`` for a line
-it cannot take, and goes on with the next.
+``amount_speech``, ``duration_pause``: the silence so far; for a moderator of the discussion's
+state also ``start_0`` and ``end_0``, seconds from the discussion's beginning),
+``{"discussion": [ids]}`` to begin a discussion, ``{"topic": …}`` when the robot has changed
+the topic, ``{"follow_up": …}`` when it has asked a follow-up question (the value is not
+read). It writes one JSON object per line: the decision, the event acknowledged, or
+``{"error": …, "line": n}`` for a line it cannot take, and goes on with the next.
 """
 
 from __future__ import annotations
@@ -37,7 +41,13 @@ def _train(args) -> int:
 
     name = args.model or DEFAULT_MODEL
 
-    utterances = load_utterances(**(PAPER_VARIANT if args.variant == "paper" else {}))
+    variant = PAPER_VARIANT if args.variant == "paper" else {}
+    if "state" in args.features:
+        from topicutils.data.state import load_with_state
+
+        utterances = load_with_state(delay=args.delay, **variant)
+    else:
+        utterances = load_utterances(**variant)
     sessions = sorted(set(utterances["session"]) - set(args.exclude)) if args.exclude else args.sessions
     if model(name).inputs == "sequence":  # the GRU or LSTM, on the 4 Hz sequences
         from topicutils.robot.sequence_moderator import train_sequence_moderator
@@ -54,7 +64,8 @@ def _train(args) -> int:
     else:
         moderator = train_moderator(utterances, model=name, task=args.task, features=args.features,
                                     sessions=sessions, quick=args.quick, threshold=args.threshold,
-                                    cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs)
+                                    cost_untimely=args.cost_untimely, random_state=args.seed, n_jobs=args.n_jobs,
+                                    delay=args.delay)
     moderator.save(args.out)
     if args.onnx:
         moderator.to_onnx(args.onnx)
@@ -70,12 +81,19 @@ def _replay(args) -> int:
     from topicutils.robot.replay import judge, replay
 
     variant = args.variant or ("public" if args.data else "paper")  # the paper's 25 are the public dataset's
-    utterances = load_utterances(args.data, **(PAPER_VARIANT if variant == "paper" else {}))
+    moderator = Moderator.load(args.model)  # the aggregated features' moderators
+    load = dict(PAPER_VARIANT if variant == "paper" else {})
+    if moderator.reads_state:
+        from topicutils.data.state import load_with_state
+
+        utterances = load_with_state(args.data, moderator.delay, **load)
+    else:
+        utterances = load_utterances(args.data, **load)
     session = utterances[utterances["session"] == args.session]
     if session.empty:
         raise ModeratorError(f"session {args.session!r} is not in the {variant} data"
                              + (f" of {args.data}" if args.data else ""))
-    timeline = replay(Moderator.load(args.model), session)  # the aggregated features' moderators
+    timeline = replay(moderator, session)
     print(timeline.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     for who in ("decision", "rule"):
         print(("model" if who == "decision" else "rule ") + ": " + json.dumps(judge(timeline, who)))
@@ -114,6 +132,10 @@ def _decide(args) -> int:
             if isinstance(message, dict) and "discussion" in message:
                 moderator.start(message["discussion"])
                 reply = {"discussion": [str(p) for p in message["discussion"]]}
+            elif isinstance(message, dict) and message.keys() & {"topic", "follow_up"}:
+                event = "topic" if "topic" in message else "follow_up"
+                (moderator.new_topic if event == "topic" else moderator.follow_up)()
+                reply = {event: message[event]}
             else:
                 reply = moderator.decide(message).as_dict()
         except json.JSONDecodeError as error:
@@ -132,7 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     train.add_argument("--model", help="DT, RF, SVM, HGB, LR, RF-cw; GRU or LSTM (default: the best on unseen "
                                         "sessions, topicutils.robot.moderator.DEFAULT_MODEL)")
     train.add_argument("--task", default="step1", help="step1 (default), step2 or three_class")
-    train.add_argument("--features", default="all", help="all, acoustic or kinect")
+    train.add_argument("--features", default="all",
+                       help="all, acoustic, kinect, state (the discussion's state), or joined by + (all+state)")
+    train.add_argument("--delay", type=float, default=2.0,
+                       help="the decision delay, seconds after an utterance's end, at which the state is read")
     which = train.add_mutually_exclusive_group()
     which.add_argument("--sessions", nargs="*", help="train on these sessions only")
     which.add_argument("--exclude", nargs="*", help="train on every session but these")

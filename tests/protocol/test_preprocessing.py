@@ -143,3 +143,25 @@ def test_a_clone_shares_the_rows_a_scaler_reads_and_a_fitted_sequence_scaler_kee
     assert inner.context is None and inner.unseen_rows is None and sequences.context is not None
     expected = SequenceScaler(n_steps=3, context=wide.iloc[1::2]).fit(wide.iloc[::2]).transform(wide)
     pd.testing.assert_frame_equal(clone(sequences).fit(wide.iloc[::2]).transform(wide), expected)
+
+
+def test_the_state_is_not_scored_by_a_held_out_participants_own_rows():
+    """With ``unseen="own"`` a held-out participant is z-scored by their own rows, later
+    ones included; the discussion's state must not be, or it would tell the future (the
+    session's length). The preprocessing leaves it as it is, then min–max scales it."""
+    from topicutils.protocol.preprocessing import preprocessing_steps
+
+    frame = _frame().assign(state_session_seconds=np.arange(200.0), state_topic_index=np.arange(200) // 20)
+    columns = ["x", "state_session_seconds", "state_topic_index"]
+    train, held = frame[frame["participant"] != "d"], frame[frame["participant"] == "d"]
+    early, later = held.index[:10], held.index[10:]
+    future = held.copy()  # the session goes on longer, with other values
+    future.loc[later, ["x", "state_session_seconds"]] += 100.0
+    for steps in ([("zscore", ParticipantScaler(columns=columns))], preprocessing_steps(columns)):
+        zscore = steps[0][1].fit(train)
+        now, then = zscore.transform(held).loc[early], zscore.transform(future).loc[early]
+        assert not np.allclose(now["x"], then["x"])  # the 88 features: their own statistics look ahead
+        moved = not np.allclose(now["state_session_seconds"], then["state_session_seconds"])
+        assert moved == (steps[0][1].unscaled is None)  # the state: only a scaler told to z-score it looks ahead
+    np.testing.assert_array_equal(now[["state_session_seconds", "state_topic_index"]],  # the preprocessing's
+                                  held.loc[early, ["state_session_seconds", "state_topic_index"]])

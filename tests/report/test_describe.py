@@ -1,12 +1,16 @@
 import pandas as pd
 
 from topicutils.data.dataset import PAPER_VARIANT, load_utterances
-from topicutils.report.describe import class_counts, data_issues, group_summary, session_summary, topic_index
+from topicutils.data.state import topic_number
+from topicutils.report.describe import class_counts, data_issues, group_summary, session_summary
 
 
-def test_topic_index_starts_a_topic_where_speech_time_drops():
-    table = pd.DataFrame({"session": ["a"] * 5 + ["b"] * 2, "amount_speech": [1, 5, 9, 2, 4, 3, 1]})
-    assert topic_index(table).tolist() == [0, 0, 0, 1, 1, 0, 1]
+def test_a_topic_starts_where_speech_time_drops_in_the_order_of_the_ends():
+    # as in a session's file: speaker by speaker, so the time order is not the table's
+    table = pd.DataFrame({"session": ["a"] * 5 + ["b"] * 2, "amount_speech": [1, 9, 4, 5, 2, 3, 1],
+                          "end_0": [1.0, 3, 5, 2, 4, 1, 2]})
+    table["start_0"] = table["end_0"] - 0.5
+    assert topic_number(table).tolist() == [0, 0, 1, 0, 1, 0, 1]
 
 
 def test_group_summary_sets_public_beside_paper(real_data):

@@ -215,11 +215,30 @@ def check_11_extraction(recorded, data_dir):
     assert len(recorded["timeline"]) == recap["found"]
 
 
+def check_12_what_the_robot_knows(recorded, data_dir):
+    means = _records(recorded, "summary").pivot(index="model", columns="task", values="mean")
+    learned = ["RF-cw · all", "RF-cw · all+state", "RF-cw · state"]
+    assert set(means.index) == set(learned + ["SPB", "majority", "stratified"])
+    assert (means.loc[learned, "step1"] > means.loc[["majority", "stratified"], "step1"].max()).all()
+    assert means.loc["RF-cw · all+state", "step1"] > means.loc["SPB", "step1"]  # a broken model would not beat the rule
+    topics = _records(recorded, "topics")
+    assert topics["starts_without_robot"].sum() == 0 and (topics["topics"] == topics["changes"] + 1).all()
+    effects = _records(recorded, "effects")
+    assert set(effects["without"]) == {"without silence", "without Kinect"} and set(effects["sessions"]) == {2}
+    importance = _records(recorded, "importance")
+    assert importance["feature"].str.startswith("state_").any() and recorded["recap"]["top_state_rank"] >= 1
+    unfired = _records(recorded, "unfired")
+    assert set(unfired["model"]) >= set(learned)
+    moderators = _records(recorded, "moderators").set_index("model")
+    assert set(moderators.index) == {"88 features", "88 + state", "rule"} and recorded["recap"]["n_replayed"] == 2
+    assert moderators.loc["88 + state", "caught_share"] > moderators.loc["rule", "caught_share"]
+
+
 CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,
           "04_baselines": check_04_baselines, "05_two_step": check_05_two_step, "06_sequential": check_06_sequential,
           "07_feature_sets": check_07_feature_sets, "08_feature_importance": check_08_feature_importance,
           "09_generalization": check_09_generalization, "10_moderator": check_10_moderator,
-          "11_extraction": check_11_extraction}
+          "11_extraction": check_11_extraction, "12_what_the_robot_knows": check_12_what_the_robot_knows}
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,8 @@
 - :mod:`~topicutils.data.features` – the names and groups of the 97 columns and 88 features;
 - :mod:`~topicutils.data.dataset` – ``load_utterances()``: every session's aggregated
   features in one checked table (:class:`~topicutils.data.dataset.DatasetError` otherwise);
-- :mod:`~topicutils.data.sequences` – ``load_sequences()``: the 4 Hz sequences, aligned.
+- :mod:`~topicutils.data.sequences` – ``load_sequences()``: the 4 Hz sequences, aligned;
+- :mod:`~topicutils.data.state` – the discussion's state at the decision: silence, topic, time.
 
 May import: :mod:`topicutils.utils`.
 """

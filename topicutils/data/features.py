@@ -86,13 +86,33 @@ def feature_table(columns: tuple[str, ...] = FEATURE_COLUMNS) -> pd.DataFrame:
 
 
 def feature_set(name: str) -> list[str]:
-    """Return the columns of a named feature set: ``all``, ``acoustic`` or ``kinect``."""
+    """Return the columns of a named feature set: ``all`` (the 88), ``acoustic``, ``kinect``,
+    ``state`` (the discussion's state, :mod:`topicutils.data.state`), several joined by ``+``
+    (``all+state``), less sets or columns after ``-`` (``all+state-state_silence``)."""
+    kept, *dropped = name.split("-")
+    if dropped:
+        gone = {c for part in dropped for c in (feature_set(part) if part in _SETS else [part])}
+        unknown = gone - set(feature_set(kept))
+        if unknown:
+            raise ValueError(f"feature set {name!r} removes {sorted(unknown)}, which {kept!r} does not have")
+        return [c for c in feature_set(kept) if c not in gone]
+    if "+" in name:
+        return list(dict.fromkeys(c for part in name.split("+") for c in feature_set(part)))
     table = feature_table()
     if name == "all":
         return list(table.index)
     if name in ("acoustic", "kinect"):
         return list(table.index[table["source"] == name])
-    raise ValueError(f"unknown feature set {name!r}; choose 'all', 'acoustic' or 'kinect'")
+    if name == "state":
+        from topicutils.data.state import STATE_COLUMNS  # the state's module reads the dataset, which reads this one
+
+        return list(STATE_COLUMNS)
+    raise ValueError(f"unknown feature set {name!r}; choose {', '.join(map(repr, _SETS))}, several joined by '+', "
+                     "less sets or columns after '-'")
+
+
+#: The named feature sets that :func:`feature_set` combines.
+_SETS = ("all", "acoustic", "kinect", "state")
 
 
 def sequence_signal(column: str) -> str | None:

@@ -32,6 +32,7 @@ from sklearn.preprocessing import MinMaxScaler
 from sklearn.utils.validation import check_is_fitted
 
 from topicutils.data.sequences import sequence_column
+from topicutils.data.state import STATE_COLUMNS
 
 
 def _take(stats: pd.DataFrame, at: np.ndarray) -> np.ndarray:
@@ -79,16 +80,21 @@ class ParticipantScaler(RowsShared, TransformerMixin, BaseEstimator):
         absent from the training rows, e.g. all of a holdout participant's utterances
         when only a class-balanced share of them is evaluated; a participant not in them
         gets the statistics of their rows in the data transformed.
+    unscaled : list of str or None
+        Columns among ``columns`` returned as they are: the discussion's state
+        (:mod:`topicutils.data.state`), whose statistics over a held-out participant's own
+        rows would tell the future (how long the session lasts, how many topics it has).
     """
 
     def __init__(self, columns=None, group="participant", unseen="own", min_std=1e-6, context=None,
-                 unseen_rows=None):
+                 unseen_rows=None, unscaled=None):
         self.columns = columns
         self.group = group
         self.unseen = unseen
         self.min_std = min_std
         self.context = context
         self.unseen_rows = unseen_rows
+        self.unscaled = unscaled
 
     def _check(self, X) -> list[str]:
         if not isinstance(X, pd.DataFrame) or self.group not in X.columns:
@@ -163,6 +169,9 @@ class ParticipantScaler(RowsShared, TransformerMixin, BaseEstimator):
         mean, std = self._frame_stats(X, values)
         scaled = (values.to_numpy() - mean) / std
         scaled[:, self.near_constant_.to_numpy()] = 0.0
+        if self.unscaled:
+            kept = np.isin(columns, list(self.unscaled))
+            scaled[:, kept] = values.to_numpy()[:, kept]
         return pd.DataFrame(scaled, index=X.index, columns=columns)
 
     def get_feature_names_out(self, input_features=None):
@@ -173,11 +182,12 @@ class ParticipantScaler(RowsShared, TransformerMixin, BaseEstimator):
 def preprocessing_steps(columns: list[str], *, unseen: str = "own", min_std: float | None = 1e-6, context=None,
                         unseen_rows=None) -> list:
     """Return the paper's preprocessing as pipeline steps: per-participant z-score (see
-    :class:`ParticipantScaler` for ``context`` and ``unseen_rows``), median imputation of
-    the few missing values, min–max scaling to [−1, 1]."""
+    :class:`ParticipantScaler` for ``context`` and ``unseen_rows``; the discussion's state
+    is left as it is), median imputation of the few missing values, min–max scaling to [−1, 1]."""
+    unscaled = [c for c in columns if c in STATE_COLUMNS] or None
     return [
         ("zscore", ParticipantScaler(columns=columns, unseen=unseen, min_std=min_std, context=context,
-                                     unseen_rows=unseen_rows)),
+                                     unseen_rows=unseen_rows, unscaled=unscaled)),
         ("impute", SimpleImputer(strategy="median", keep_empty_features=True)),
         ("minmax", MinMaxScaler(feature_range=(-1, 1))),
     ]

@@ -11,6 +11,7 @@ import pandas as pd
 from topicutils.data.dataset import load_utterances
 from topicutils.data.features import AGGREGATED_COLUMNS, FEATURE_COLUMNS, LABELS
 from topicutils.data.sequences import OPTIONAL_SIGNALS, STAMPS, Sequences, load_sequences
+from topicutils.data.state import topic_number
 
 #: The paper's Dataset section (Hadjiantonis et al., 2024, Sec. III), for reference columns.
 PAPER_GROUPS = pd.DataFrame({"sessions": [16, 9], "utterances": [1529, 930]},
@@ -37,18 +38,11 @@ def group_summary(public: pd.DataFrame, paper_variant: pd.DataFrame) -> pd.DataF
     return summary
 
 
-def topic_index(utterances: pd.DataFrame) -> pd.Series:
-    """Return the topic number of each utterance within its session: a new topic starts
-    where the speech time on the current topic (``amount_speech``) drops."""
-    new_topic = utterances.groupby("session")["amount_speech"].diff().lt(0)
-    return new_topic.groupby(utterances["session"]).cumsum().rename("topic")
-
-
 def session_summary(utterances: pd.DataFrame) -> pd.DataFrame:
     """Return per session its group size, class counts, class shares and number of topics."""
     counts = class_counts(utterances, by=["group_size", "session"])
     shares = counts[list(LABELS)].div(counts["total"], axis=0).add_prefix("share ")
-    topics = topic_index(utterances).groupby(utterances["session"]).max() + 1
+    topics = topic_number(utterances).groupby(utterances["session"]).max() + 1
     table = pd.concat([counts, shares], axis=1).reset_index("group_size")
     return table.assign(topics=topics)
 

@@ -9,7 +9,8 @@ import seaborn as sns
 from matplotlib.patches import Patch
 
 from topicutils.data.features import LABELS
-from topicutils.report.describe import session_summary, topic_index
+from topicutils.data.state import topic_number
+from topicutils.report.describe import session_summary
 
 #: One colour per class, used by every figure: calm to urgent.
 LABEL_COLORS = dict(zip(LABELS, ("#4C72B0", "#DD8452", "#C44E52"))) | {"appropriate/needed": "#8C5A9E"}
@@ -71,7 +72,7 @@ def plot_session_timeline(utterances: pd.DataFrame, session: str, span: tuple[fl
     rows = utterances[utterances["session"] == session]
     if rows.empty:
         raise ValueError(f"session {session!r} is not in the table")
-    topics = topic_index(rows)
+    topics = topic_number(rows)
     speakers = sorted(rows["active"].unique())
     fig, ax = plt.subplots(figsize=(11, 0.6 * len(speakers) + 1.6))
     for topic, block in rows.groupby(topics):
@@ -397,12 +398,13 @@ def plot_replay(timeline: pd.DataFrame, title: str = "") -> plt.Figure:
 
 
 def plot_replay_summary(per_session: pd.DataFrame) -> plt.Figure:
-    """Per replayed session: step 1's macro F1 of the online and offline moderator and of
-    the rule (left, sessions sorted by the online score, shape by group size), and the
+    """Per replayed session: step 1's macro F1 of each way of deciding (the moderators and
+    the rule; left, sessions sorted by the first way's score, shape by group size), and the
     share of topic ends caught against the share of untimely changes (right)."""
-    colors = {"online": "#8C5A9E", "offline": "#4C72B0", "rule": "0.5"}
+    ways = list(dict.fromkeys(per_session["model"]))
+    colors = _model_palette(ways) | {"online": "#8C5A9E", "offline": "#4C72B0", "rule": "0.5"}
     markers = {2: "o", 3: "^"}
-    order = per_session[per_session["model"] == "online"].sort_values("f1_macro")["holdout_session"].tolist()
+    order = per_session[per_session["model"] == ways[0]].sort_values("f1_macro")["holdout_session"].tolist()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 0.28 * len(order) + 2.2), gridspec_kw={"width_ratios": [3, 2]})
     for way, rows in per_session.groupby("model", sort=False):
         for size, part in rows.groupby("group_size"):
@@ -570,5 +572,61 @@ def plot_reliability(curves: pd.DataFrame, title: str = "step 1 on unseen sessio
            xlim=(0, 1), ylim=(0, 1), title=title)
     ax.legend(frameon=False, fontsize=8)
     sns.despine(ax=ax)
+    fig.tight_layout()
+    return fig
+
+
+def plot_state_by_class(utterances: pd.DataFrame, columns) -> plt.Figure:
+    """One panel per feature of the discussion's state: its distribution in each class
+    (boxes of the middle half, whiskers to the 5th and 95th percentiles, no outliers)."""
+    columns = list(columns)
+    n_cols = 4
+    n_rows = -(-len(columns) // n_cols)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.1 * n_cols, 2.6 * n_rows), squeeze=False)
+    labelled = utterances[utterances["label"].notna()].assign(label=lambda t: t["label"].astype(str))
+    for ax, column in zip(axes.ravel(), columns):
+        sns.boxplot(labelled, x="label", y=column, hue="label", order=list(LABELS), hue_order=list(LABELS),
+                    palette=LABEL_COLORS, whis=(5, 95), showfliers=False, width=0.6, ax=ax, legend=False)
+        ax.set(xlabel="", ylabel="", title=column.removeprefix("state_").replace("_", " "))
+        ax.tick_params(axis="x", labelsize=7)
+    for ax in axes.ravel()[len(columns):]:
+        ax.set_visible(False)
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig
+
+
+def plot_ablation(effects: pd.DataFrame) -> plt.Figure:
+    """Per task, the change in mean macro F1 on unseen sessions when one part is taken
+    away, with its bootstrap 95 % interval over sessions (left of 0: the part helped)."""
+    tasks = list(dict.fromkeys(effects["task"]))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.4 * len(tasks), 0.32 * effects["without"].nunique() + 1.5),
+                             sharey=True, squeeze=False)
+    order = list(dict.fromkeys(effects.sort_values("change")["without"]))
+    for ax, task_name in zip(axes[0], tasks):
+        part = effects[effects["task"] == task_name].set_index("without").reindex(order)
+        y = np.arange(len(part))
+        ax.errorbar(part["change"], y, xerr=[part["change"] - part["ci_low"], part["ci_high"] - part["change"]],
+                    fmt="o", color="#333333", ecolor="#999999", capsize=3)
+        ax.axvline(0, color="#C44E52", lw=1)
+        ax.set_yticks(y, order)
+        ax.set(title=task_name, xlabel="change in macro F1 without it")
+        sns.despine(ax=ax)
+    axes[0][0].invert_yaxis()
+    fig.tight_layout()
+    return fig
+
+
+def plot_state_dependence(rows: pd.DataFrame, features, label: str = "needed") -> plt.Figure:
+    """One panel per state feature: each held-out row's value against its SHAP value for
+    ``label`` (above 0: the feature pushed the model towards that class)."""
+    features = list(features)
+    fig, axes = plt.subplots(1, len(features), figsize=(3.4 * len(features), 3), sharey=True, squeeze=False)
+    for ax, feature in zip(axes[0], features):
+        ax.scatter(rows[feature], rows[f"shap[{label}]/{feature}"], s=6, alpha=0.4, color=LABEL_COLORS.get(label))
+        ax.axhline(0, color="0.6", lw=0.8)
+        ax.set(xlabel=feature.removeprefix("state_").replace("_", " "),
+               ylabel=f"SHAP value for {label!r}" if ax is axes[0][0] else "")
+    sns.despine(fig)
     fig.tight_layout()
     return fig

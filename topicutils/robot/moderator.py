@@ -37,6 +37,7 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from topicutils.data.features import feature_set
+from topicutils.data.state import DECISION_DELAY, STATE_COLUMNS, StateTracker
 from topicutils.models.baselines import SpeechPauseHeuristic
 from topicutils.models.registry import model as model_spec
 from topicutils.protocol.preprocessing import make_preprocessor, preprocessing_steps
@@ -52,8 +53,9 @@ from topicutils.tuning.selection import forward_selection
 #: a test keeps the two in step). The random forest with class weights instead of the
 #: paper's resampling.
 DEFAULT_MODEL = "RF-cw"
-#: Version of the saved file's layout; a file of another version is refused.
-FORMAT = 1
+#: Version of the saved file's layout; a file of another version is refused (2: the
+#: discussion's state, its decision delay and the features left unscaled).
+FORMAT = 2
 #: What an utterance must carry besides its features: who spoke, and what the rule reads.
 UTTERANCE_FIELDS = ("participant", "amount_speech", "duration_pause")
 #: The only types a moderator file may contain (checked before anything is loaded).
@@ -190,7 +192,11 @@ class Moderator:
 
     ``inference`` is the fitted pipeline after the z-score (imputation, min–max, model);
     ``prior_mean``/``prior_var`` the training participants' mean statistics per feature;
-    ``constant`` the features the training set had no spread in (set to 0, as in training).
+    ``constant`` the features the training set had no spread in (set to 0, as in training);
+    ``unscaled`` those passed on as they are (the discussion's state). A moderator that reads
+    the state (``delay`` set) keeps it itself (:class:`~topicutils.data.state.StateTracker`):
+    it is told of its own topic changes and follow-up questions (:meth:`new_topic`,
+    :meth:`follow_up`), and each utterance brings its times and the silence so far.
     """
 
     features: list[str]
@@ -203,10 +209,19 @@ class Moderator:
     prior_weight: float = 5.0
     threshold: float | None = None  # on P(change) for a binary task; None: the most probable class
     metadata: dict = field(default_factory=dict)
+    unscaled: np.ndarray | None = None  # per feature: passed on as it is (the discussion's state)
+    delay: float | None = None  # the decision delay of the state's features; None: no state is read
 
     def __post_init__(self):
         self._session: dict[str, OnlineStats] | None = None
-        self._values_of = operator.itemgetter(*self.features)  # an utterance's features, in order
+        self._tracker: StateTracker | None = None
+        self.unscaled = np.zeros(len(self.features), bool) if self.unscaled is None else np.asarray(self.unscaled, bool)
+        state = np.isin(self.features, STATE_COLUMNS)
+        if state.any() and self.delay is None:
+            raise ModeratorError("a moderator that reads the discussion's state needs its decision delay")
+        self._state_at, self._inputs_at = np.flatnonzero(state), np.flatnonzero(~state)
+        self._inputs = [self.features[i] for i in self._inputs_at]  # what an utterance brings itself
+        self._values_of = operator.itemgetter(*self._inputs) if self._inputs else (lambda utterance: ())
         self._rule = SpeechPauseHeuristic().fit(None)
         self._onnx = None  # an ONNX Runtime session, once use_onnx() is called
 
@@ -232,19 +247,43 @@ class Moderator:
         if not participants:
             raise ModeratorError("start() needs the ids of the participants of the discussion")
         self._session = {p: OnlineStats(self.prior_mean, self.prior_var, self.prior_weight) for p in participants}
+        self._tracker = StateTracker(len(participants), self.delay) if self.delay is not None else None
         if whole_session is not None:
             for participant, rows in whole_session.groupby(whole_session["participant"].astype(str)):
                 if participant in self._session:
                     self._session[participant] = FixedStats(rows[self.features].to_numpy(float))
         return self
 
+    @property
+    def reads_state(self) -> bool:
+        """Whether the model reads the discussion's state."""
+        return self.delay is not None
+
+    def new_topic(self) -> None:
+        """The robot has just changed the topic (the state's counts start again)."""
+        if self._session is None:
+            raise ModeratorError("no discussion started: call start(participants) first")
+        if self._tracker is not None:
+            self._tracker.new_topic()
+
+    def follow_up(self) -> None:
+        """The robot has just asked a follow-up question on the current topic."""
+        if self._session is None:
+            raise ModeratorError("no discussion started: call start(participants) first")
+        if self._tracker is not None:
+            self._tracker.follow_up()
+
     def decide(self, utterance) -> Decision:
         """Decide after one utterance (a mapping or a row in the dataset's schema: its
-        features, the speaker's ``participant`` id, ``amount_speech`` and ``duration_pause``)."""
-        values, speaker, rule_inputs = self._read(utterance)
+        features, the speaker's ``participant`` id, ``amount_speech`` and ``duration_pause``,
+        the silence so far; with the state, also ``start_0`` and ``end_0``, its times in
+        seconds from the discussion's beginning)."""
+        inputs, speaker, rule_inputs = self._read(utterance)
         stats = speaker_stats(self._session, speaker)
+        values = self._with_state(inputs, utterance)
         stats.update(values)
         z = np.where(self.constant, 0.0, stats.zscore(values))
+        z[self.unscaled] = values[self.unscaled]
         if self._onnx is None:
             probabilities = self.inference.predict_proba(pd.DataFrame([z], columns=self.features))[0]
         else:
@@ -256,15 +295,28 @@ class Moderator:
     def _rule_decision(self, amount_speech: float, duration_pause: float) -> str:
         return rule_decision(self._rule, amount_speech, duration_pause)
 
+    def _with_state(self, inputs: np.ndarray, utterance) -> np.ndarray:
+        """Every feature in order: the utterance's own, and the state the tracker keeps."""
+        if self._tracker is None:
+            return inputs
+        try:
+            state = self._tracker.observe(utterance)
+        except ValueError as error:
+            raise ModeratorError(str(error)) from None
+        values = np.empty(len(self.features))
+        values[self._inputs_at] = inputs
+        values[self._state_at] = [state[self.features[i]] for i in self._state_at]
+        return values
+
     def _named_problem(self, utterance: Mapping) -> np.ndarray:
         """Raise the error that names what is wrong with an utterance's fields (missing, or
         not a number); return its feature values if nothing is."""
-        missing = [f for f in list(UTTERANCE_FIELDS) + self.features if f not in utterance]
+        missing = [f for f in list(UTTERANCE_FIELDS) + self._inputs if f not in utterance]
         if missing:
             raise ModeratorError(f"the utterance lacks {len(missing)} field(s): {missing[:5]}"
                                  f"{' …' if len(missing) > 5 else ''}")
-        values = np.empty(len(self.features))
-        for i, name in enumerate(self.features):
+        values = np.empty(len(self._inputs))
+        for i, name in enumerate(self._inputs):
             try:
                 values[i] = float(utterance[name])
             except (TypeError, ValueError):
@@ -286,7 +338,7 @@ class Moderator:
             self._named_problem(utterance)
         if not np.isfinite(values).all():
             values = self._named_problem(utterance)  # a None or a string is named as such, not as NaN
-            bad = [name for name, v in zip(self.features, values) if not math.isfinite(v)]
+            bad = [name for name, v in zip(self._inputs, values) if not math.isfinite(v)]
             raise ModeratorError(f"feature(s) {bad[:5]} are not finite numbers (NaN or inf): the moderator does not "
                                  "guess a missing feature")
         speech = utterance["amount_speech"]
@@ -307,7 +359,8 @@ class Moderator:
         state = {"format": FORMAT, "features": list(self.features), "classes": list(self.classes), "task": self.task,
                  "inference": self.inference, "prior_mean": self.prior_mean, "prior_var": self.prior_var,
                  "constant": self.constant.astype(bool), "prior_weight": float(self.prior_weight),
-                 "threshold": self.threshold, "metadata": self.metadata}
+                 "threshold": self.threshold, "metadata": self.metadata, "unscaled": self.unscaled.astype(bool),
+                 "delay": self.delay}
         sio.dump(state, path)
         return path
 
@@ -321,9 +374,10 @@ class Moderator:
     def to_onnx(self, path) -> Path:
         """Write the pipeline after the z-score (imputation, min–max, model) as an ONNX
         graph (skl2onnx): input ``X``, float32 z-scores (rows × features, in
-        :attr:`features` order); outputs ``label`` and ``probabilities`` (in :attr:`classes`
-        order). The online z-score, a few lines of arithmetic, stays with the caller
-        (:class:`OnlineStats`)."""
+        :attr:`features` order; the :attr:`unscaled` ones, the discussion's state, as they
+        are); outputs ``label`` and ``probabilities`` (in :attr:`classes` order). The online
+        z-score, a few lines of arithmetic, stays with the caller (:class:`OnlineStats`), as
+        does the state (:class:`~topicutils.data.state.StateTracker`)."""
         path = Path(path)
         path.write_bytes(self._onnx_graph().SerializeToString())
         return path
@@ -355,7 +409,8 @@ class Moderator:
             raise ModeratorError(f"{path}: trained with scikit-learn {trained_with}, this is {sklearn.__version__}; "
                                  "train it again here, or install that version")
         return cls(state["features"], state["classes"], state["task"], state["inference"], state["prior_mean"],
-                   state["prior_var"], state["constant"], state["prior_weight"], state["threshold"], state["metadata"])
+                   state["prior_var"], state["constant"], state["prior_weight"], state["threshold"], state["metadata"],
+                   state["unscaled"], state["delay"])
 
 
 def _data_hash(rows: pd.DataFrame) -> str:
@@ -365,7 +420,7 @@ def _data_hash(rows: pd.DataFrame) -> str:
 def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, task: str = "step1", features: str = "all",
                     sessions=None, quick: bool = False, balance_on: str | None = None, prior_weight: float = 5.0,
                     threshold: float | None = None, cost_untimely: float | None = None, inner: str = "session",
-                    random_state: int = 0, n_jobs: int | None = None) -> Moderator:
+                    random_state: int = 0, n_jobs: int | None = None, delay: float = DECISION_DELAY) -> Moderator:
     """Train a moderator on ``sessions`` (default: all) of ``utterances``: the paper's
     preprocessing and balancing (none for a model that weighs its classes), the model's
     grid searched by 5-fold CV on macro F1 (the quick grid if ``quick``), then refitted on
@@ -375,7 +430,9 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, tas
     forward selection on the same folds). Step 1 says *change* at ``threshold`` on
     P(change), or, given ``cost_untimely`` (an untimely change's cost in missed changes),
     at the threshold of least cost on the CV's out-of-fold scores
-    (:func:`topicutils.studies.operating.cost_threshold`); else at the most probable class."""
+    (:func:`topicutils.studies.operating.cost_threshold`); else at the most probable class.
+    A feature set with the discussion's state (``all+state``) needs utterances that carry it
+    at the decision ``delay`` (:func:`topicutils.data.state.load_with_state`)."""
     spec = model_spec(model)
     if spec.kind != "learned" or spec.inputs != "aggregated" or spec.stacked:
         raise ModeratorError(f"a moderator is trained from a scikit-learn model on the aggregated features; "
@@ -390,6 +447,14 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, tas
     rows, y = get_task(task).select(chosen)
     rows, y = rows.reset_index(drop=True), pd.Series(np.asarray(y, dtype=str))
     columns = feature_set(features)
+    state = [c for c in columns if c in STATE_COLUMNS]
+    absent = [c for c in state if c not in rows]
+    if absent:
+        raise ModeratorError(f"feature set {features!r} reads the discussion's state, which the utterances lack "
+                             f"({absent[:3]}…): load them with topicutils.data.state.load_with_state(delay={delay})")
+    if "state_silence" in state and (rows["state_silence"] > delay + 1e-9).any():
+        raise ModeratorError(f"the utterances' silence runs past the decision delay of {delay} s: their state was "
+                             "computed at another delay; load them again at this one")
     X = rows[columns + ["participant"]]
     groups = rows["session"].to_numpy() if inner == "session" else None
     if balance_on is None and spec.balance:
@@ -407,7 +472,8 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, tas
     final = pipe.set_params(**search.best_params_).fit(X, y)
     scaler = final.named_steps["zscore"]
     inference = Pipeline([(name, final.named_steps[name]) for name in ("impute", "minmax", "model")])
-    metadata = {"model": model, "features_set": features, "balance_on": balance_on if spec.balance else None,
+    metadata = {"model": model, "features_set": features, "delay": delay if state else None,
+                "balance_on": balance_on if spec.balance else None,
                 "inner_cv": inner, "cost_untimely": cost_untimely, "threshold": threshold,
                 "training_sessions": sorted(map(str, chosen["session"].unique())), "data_hash": _data_hash(chosen),
                 "cv_macro_f1": float(search.best_score_), "best_params": {k: str(v) for k, v in search.best_params_.items()},
@@ -415,7 +481,8 @@ def train_moderator(utterances: pd.DataFrame, *, model: str = DEFAULT_MODEL, tas
                 "random_state": random_state}
     return Moderator(columns, [str(c) for c in final.classes_], task, inference,
                      scaler.participant_mean_.mean().to_numpy(), (scaler.participant_std_ ** 2).mean().to_numpy(),
-                     scaler.near_constant_.to_numpy(), prior_weight, threshold, metadata)
+                     scaler.near_constant_.to_numpy(), prior_weight, threshold, metadata,
+                     np.isin(columns, scaler.unscaled or []), delay if state else None)
 
 
 def _cost_threshold(search: FoldGridSearchCV, X: pd.DataFrame, y: pd.Series, folds, cost_untimely: float) -> float:

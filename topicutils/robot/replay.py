@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topicutils.data.state import robot_events
 from topicutils.protocol.tasks import NOT_APPROPRIATE
 from topicutils.robot.moderator import Moderator, ModeratorError
 
@@ -31,13 +32,34 @@ def replay(moderator: Moderator, session: pd.DataFrame, offline: bool = False) -
     rows = session.sort_values("end")
     moderator.start(rows["participant"].unique(), rows if offline else None)
     records = []
-    for i, (_, row) in enumerate(rows.iterrows()):
+    for kind, index in _stream(moderator, rows):
+        if kind == "topic":
+            moderator.new_topic()
+            continue
+        if kind == "follow_up":
+            moderator.follow_up()
+            continue
+        row = rows.loc[index]
         decision = moderator.decide(row)
         change = [p for c, p in decision.probabilities.items() if c != NOT_APPROPRIATE]
-        records.append(dict(utterance=i, start=row["start"], end=row["end"], participant=row["participant"],
+        records.append(dict(utterance=len(records), start=row["start"], end=row["end"], participant=row["participant"],
                             label=str(row["label"]), decision=decision.decision,
                             p_change=float(sum(change)), rule=decision.rule))
     return pd.DataFrame(records, columns=TIMELINE_COLUMNS)
+
+
+def _stream(moderator: Moderator, rows: pd.DataFrame) -> list[tuple[str, object]]:
+    """The utterances in order, with the robot's topic changes and follow-up questions
+    between them for a moderator that keeps the discussion's state
+    (:func:`topicutils.data.state.robot_events`)."""
+    if not getattr(moderator, "reads_state", False):
+        return [("utterance", index) for index in rows.index]
+    missing = rows.index[rows["duration_pause"].isna()]
+    if len(missing):
+        raise ModeratorError(f"utterance(s) {list(rows.loc[missing, 'utterance'])} of session "
+                             f"{rows['session'].iloc[0]} have no pause in the dataset (the recording ended): a "
+                             "moderator that reads the silence cannot decide there; replay the paper's sessions")
+    return robot_events(rows)
 
 
 def topic_ends(labels: pd.Series) -> list[tuple[int, int]]:
@@ -75,11 +97,12 @@ def _scores(timeline: pd.DataFrame, column: str) -> dict:
     return {"f1_macro": float(f1_score(truth, said, average="macro", labels=[0, 1], zero_division=0)), **judge(timeline, column)}
 
 
-def replay_every_session(utterances: pd.DataFrame, sessions=None, progress: bool = True, **training) -> tuple[dict, pd.DataFrame]:
+def replay_every_session(utterances: pd.DataFrame, sessions=None, progress: bool = True, offline: bool = True,
+                         **training) -> tuple[dict, pd.DataFrame]:
     """Leave each session out in turn: train a moderator on the others (``training``: as
     :func:`topicutils.robot.moderator.train_moderator` takes it), replay the session online and
-    offline; return the online timelines by session and one row per session and way of
-    deciding (column ``model``: ``online``, ``offline``, ``rule``) with its scores, in the
+    (``offline``) offline; return the online timelines by session and one row per session and
+    way of deciding (column ``model``: ``online``, ``offline``, ``rule``) with its scores, in the
     runner's columns (``task``, ``holdout_session``, ``f1_macro``: :mod:`topicutils.studies.sessionwise` reads them)."""
     from tqdm.auto import tqdm
 
@@ -91,10 +114,25 @@ def replay_every_session(utterances: pd.DataFrame, sessions=None, progress: bool
         others = sorted(set(utterances["session"]) - {name})
         moderator = train_moderator(utterances, sessions=others, **training)
         session = utterances[utterances["session"] == name]
-        online, offline = replay(moderator, session), replay(moderator, session, offline=True)
+        online = replay(moderator, session)
         timelines[name] = online
         size = int(session["group_size"].iloc[0])
-        for way, timeline, column in (("online", online, "decision"), ("offline", offline, "decision"),
-                                      ("rule", online, "rule")):
+        ways = [("online", online, "decision"), ("rule", online, "rule")]
+        if offline:
+            ways.insert(1, ("offline", replay(moderator, session, offline=True), "decision"))
+        for way, timeline, column in ways:
             rows.append(dict(task="step1", holdout_session=name, group_size=size, model=way, **_scores(timeline, column)))
     return timelines, pd.DataFrame(rows)
+
+
+def replay_feature_sets(utterances: pd.DataFrame, feature_sets: dict[str, str], sessions=None, progress: bool = True,
+                        **training) -> pd.DataFrame:
+    """:func:`replay_every_session` online for each feature set (``feature_sets``: a name for
+    the table → the set), the rule once: one row per session and way of deciding, the
+    feature set's name as the ``model``."""
+    parts = []
+    for i, (name, features) in enumerate(feature_sets.items()):
+        _, rows = replay_every_session(utterances, sessions, progress, offline=False, features=features, **training)
+        keep = rows["model"] == "online" if i else rows["model"].isin(["online", "rule"])
+        parts.append(rows[keep].assign(model=lambda t: t["model"].replace({"online": name})))
+    return pd.concat(parts, ignore_index=True)

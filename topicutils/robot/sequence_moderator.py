@@ -104,6 +104,15 @@ class SequenceModerator:
         self._session = {p: OnlineStats(self.prior_mean, self.prior_var, weight) for p in participants}
         return self
 
+    #: A sequence moderator reads no discussion's state: the robot's events change nothing.
+    reads_state = False
+
+    def new_topic(self) -> None:
+        """The robot has changed the topic: nothing this model reads."""
+
+    def follow_up(self) -> None:
+        """The robot has asked a follow-up question: nothing this model reads."""
+
     def decide(self, utterance: Mapping) -> Decision:
         """Decide after one utterance: its 47 signals as 17 samples each, ``participant``,
         ``amount_speech`` and ``duration_pause``."""

@@ -27,6 +27,7 @@ from sklearn.base import clone
 from sklearn.model_selection import GroupKFold, LeaveOneGroupOut, StratifiedKFold, cross_val_score
 
 from topicutils.data.dataset import load_utterances
+from topicutils.data.state import load_with_state
 from topicutils.experiments.runner import TWO_STEP, VARIANTS, Cell, ExperimentRunner, grid, paper_runner
 from topicutils.models.registry import model as model_spec
 from topicutils.protocol.splits import SessionSplit
@@ -38,16 +39,19 @@ PREFIX = "p["
 
 
 def session_runner(variant: str = "public", *, quick: bool = False, n_jobs: int | None = None, data_dir=None,
-                   splitter=None, **settings) -> ExperimentRunner:
+                   splitter=None, delay: float | None = None, **settings) -> ExperimentRunner:
     """The runner of the session-wise study on a data variant (``public``: all 26
     sessions; ``paper``: the paper's 25): leave-one-session-out (or another group
     ``splitter`` of scikit-learn's over sessions), inner CV grouped by session,
     predictions kept, and a selection of one feature per split and task (the balancing
-    reads only the first; no feature heuristic is run here)."""
+    reads only the first; no feature heuristic is run here). ``delay``: the utterances
+    also carry the discussion's state at that decision delay (feature set ``state``)."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     settings.setdefault("n_select", 1)
-    return ExperimentRunner(load_utterances(data_dir, **VARIANTS[variant]), SessionSplit(splitter or LeaveOneGroupOut()),
+    utterances = (load_utterances(data_dir, **VARIANTS[variant]) if delay is None
+                  else load_with_state(data_dir, delay, **VARIANTS[variant]))
+    return ExperimentRunner(utterances, SessionSplit(splitter or LeaveOneGroupOut()),
                             quick=quick, inner="session", keep_predictions=True, n_jobs=n_jobs, data_dir=data_dir,
                             **settings)
 
@@ -160,7 +164,7 @@ def blend(table: pd.DataFrame, models, name: str | None = None) -> pd.DataFrame:
     columns = [c for c in table.columns if c.startswith(PREFIX)]
     mean = parts.groupby(keys, sort=False)[columns].mean().reset_index()
     mean.insert(1, "model", name or "+".join(models))
-    mean.insert(2, "features", "all")
+    mean.insert(2, "features", " & ".join(parts["features"].astype(str).unique()))
     mean["pred"] = None
     for task_name, rows in mean.groupby("task", sort=False).groups.items():
         classes = task("three_class" if task_name == TWO_STEP else task_name).classes
@@ -169,11 +173,12 @@ def blend(table: pd.DataFrame, models, name: str | None = None) -> pd.DataFrame:
 
 
 def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule: str | None = "SPB",
-              group: str = "all", blends=(), runners: dict[str, ExperimentRunner] | None = None) -> Study:
+              group: str = "all", blends=(), runners: dict[str, ExperimentRunner] | None = None,
+              features: str = "all") -> Study:
     """Run every model on every held-out session of ``splits`` (and the robot's ``rule``
     on step 1), add each blend (a tuple of models: :func:`blend`), and gather a :class:`Study`.
     ``runners`` names models run on a runner of their own (e.g. with a grid of their own),
-    on the same utterances and held-out sessions."""
+    on the same utterances and held-out sessions. ``features``: the models' feature set."""
     runners = dict(runners or {})
     own = {name: r for name, r in runners.items() if name in models}
     for name, other in own.items():
@@ -183,7 +188,7 @@ def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule:
     plan = [(runner, [m for m in models if m not in own])] + [(r, [m]) for m, r in own.items()]
     members, predictions, oof = [], [], []
     for i, (by, names) in enumerate(plan):
-        cells = grid([group], names, splits, tasks=tuple(tasks)) if names else []
+        cells = grid([group], names, splits, tasks=tuple(tasks), features=(features,)) if names else []
         if rule and i == 0:
             cells += grid([group], [rule], splits, tasks=("step1",))
         if cells:

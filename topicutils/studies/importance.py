@@ -53,7 +53,7 @@ def tree_shap(pipeline, X: pd.DataFrame) -> tuple[np.ndarray, pd.DataFrame, floa
     """SHAP values of a fitted tree-model pipeline (preprocessing, balancing, model) on rows
     ``X``: returns the values (rows × features × classes), the preprocessed rows and the
     explainer's expected values."""
-    prepared = pipeline[:-2].transform(X)
+    prepared = pipeline[:-2 if "balance" in pipeline.named_steps else -1].transform(X)  # the sampler only fits
     model = pipeline[-1]
     explainer = shap.TreeExplainer(model)
     values = _classes_last(explainer.shap_values(prepared.to_numpy()), len(model.classes_))

@@ -27,8 +27,8 @@ from filelock import FileLock
 #: Modules whose code decides what a cell computes, by their path below ``topicutils``
 #: (presentation modules are left out, so that a change to a plot or a table does not throw
 #: the computed cells away).
-COMPUTING_MODULES = ("data.dataset", "data.features", "data.sequences", "experiments.runner", "models.baselines",
-                     "models.nn.fused_recurrent", "models.nn.mlp", "models.nn.recurrent", "models.nn.stacked",
+COMPUTING_MODULES = ("data.dataset", "data.features", "data.sequences", "data.state", "experiments.runner",
+                     "models.baselines", "models.nn.fused_recurrent", "models.nn.mlp", "models.nn.recurrent", "models.nn.stacked",
                      "models.registry", "protocol.evaluate", "protocol.preprocessing", "protocol.sampling",
                      "protocol.splits", "protocol.tasks", "tuning.forests", "tuning.kernels", "tuning.search",
                      "tuning.selection")
@@ -36,8 +36,8 @@ COMPUTING_MODULES = ("data.dataset", "data.features", "data.sequences", "experim
 COMPILED_SOURCES = {"models.nn.fused_recurrent": "fused_recurrent.cpp"}
 #: Modules whose code decides a chapter's numbers: the computing modules and those that
 #: score the runner's kept predictions (a run's record names each one's fingerprint).
-RECORDED_MODULES = COMPUTING_MODULES + ("studies.calibration", "studies.generalization", "studies.operating",
-                                        "studies.sessionwise")
+RECORDED_MODULES = COMPUTING_MODULES + ("studies.calibration", "studies.generalization",
+                                        "studies.knowledge", "studies.operating", "studies.sessionwise")
 #: Packages whose version can change a computed number (their arithmetic or their random streams).
 NUMERIC_PACKAGES = ("numpy", "scipy", "pandas", "scikit-learn", "imbalanced-learn", "torch")
 #: The package's folder.

@@ -1,0 +1,109 @@
+"""The state study: one run per feature set, models named by their set, the rule and chance
+once; shuffled labels at chance with the state; the confound's rows left out as the rule says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from sklearn.model_selection import LeaveOneGroupOut
+
+from topicutils.data.features import feature_set
+from topicutils.data.state import STATE_COLUMNS
+from topicutils.experiments.runner import ExperimentRunner, grid
+from topicutils.protocol.splits import SessionSplit
+from topicutils.studies.generalization import prediction_table
+from topicutils.studies.knowledge import (
+    ablation_effects,
+    ablation_sets,
+    labelled,
+    rule_fired,
+    run_state_study,
+    without_the_rule,
+)
+from topicutils.studies.sessionwise import session_scores
+
+from conftest import synthetic_utterances
+
+
+def _with_planted_state(signal: float = 3.0, seed: int = 0) -> pd.DataFrame:
+    """Synthetic utterances whose 88 features carry no class and whose state does."""
+    table = synthetic_utterances(n_sessions=5, signal=0.0, seed=seed)
+    rng = np.random.default_rng(seed)
+    codes = table["label"].cat.codes.to_numpy()
+    state = pd.DataFrame(rng.normal(size=(len(table), len(STATE_COLUMNS))), columns=list(STATE_COLUMNS))
+    state["state_topic_prompts"] += signal * codes
+    return pd.concat([table, state], axis=1)
+
+
+def _runner(table) -> ExperimentRunner:
+    return ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), quick=True, n_select=1, cv=3, n_jobs=1,
+                            inner="session", keep_predictions=True, grids={"LR": {"C": [1.0]}})
+
+
+@pytest.fixture(scope="module")
+def study():
+    runner = _runner(_with_planted_state())
+    return runner, run_state_study(runner, ["LR"], [0, 1], tasks=("step1",))
+
+
+def test_each_feature_set_is_a_model_of_its_own_and_the_rule_runs_once(study):
+    _, result = study
+    models = set(result.scores["model"])
+    assert {"LR · all", "LR · all+state", "LR · state", "SPB", "majority", "stratified"} == models
+    assert result.scores.groupby(["model", "holdout_session"]).size().max() == 1
+
+
+def test_the_state_is_read_where_the_class_is(study):
+    _, result = study
+    mean = result.scores.groupby("model")["roc_auc"].mean()
+    assert mean["LR · state"] > 0.9 and mean["LR · all+state"] > 0.9
+    assert abs(mean["LR · all"] - 0.5) < 0.15  # the 88 carry nothing here
+
+
+def test_shuffled_labels_with_the_state_score_at_chance():
+    table = _with_planted_state()
+    shuffled = table.assign(label=table["label"].sample(frac=1, random_state=3).to_numpy())
+    runner = _runner(shuffled)
+    cells = grid(["all"], ["LR"], runner.split_indices(), tasks=("step1",), features=("all+state",))
+    runner.run(cells, progress=False)
+    assert abs(session_scores(prediction_table(runner, cells))["roc_auc"].mean() - 0.5) < 0.1
+
+
+def test_a_runner_without_the_state_is_refused():
+    runner = _runner(synthetic_utterances(n_sessions=3))
+    with pytest.raises(ValueError, match="session_runner"):
+        run_state_study(runner, ["LR"], [0])
+
+
+def test_ablations_take_one_thing_away_at_a_time():
+    sets = ablation_sets()
+    assert len(sets) == len(STATE_COLUMNS) + 3
+    full = set(feature_set("all+state"))
+    for name, features in sets.items():
+        gone = full - set(feature_set(features))
+        assert gone and gone <= full, name
+    assert full - set(feature_set(sets["without silence"])) == {"state_silence"}
+    assert labelled("SPB", "state") == "SPB" and labelled("RF", "state") == "RF · state"
+
+
+def test_the_confound_leaves_out_the_rows_where_the_rule_fired(study):
+    runner, result = study
+    fired = rule_fired(runner.utterances)
+    assert 0 < fired.sum() < len(fired)
+    expected = (runner.utterances["amount_speech"] >= 60) & (runner.utterances["duration_pause"] >= 2)
+    pd.testing.assert_series_equal(fired, expected, check_names=False)
+    kept = without_the_rule(runner, result.predictions)
+    scored = result.predictions[~fired.to_numpy()[result.predictions["utterance_row"]]]
+    assert set(kept["model"]) == set(result.predictions["model"])
+    assert len(scored) < len(result.predictions)
+
+
+def test_ablation_effects_are_paired_differences_over_sessions():
+    scores = pd.DataFrame({"task": "step1", "holdout_session": ["a", "b", "c"] * 3,
+                           "model": ["full"] * 3 + ["less"] * 3 + ["majority"] * 3,
+                           "f1_macro": [0.8, 0.7, 0.6, 0.7, 0.7, 0.4, 0.3, 0.3, 0.3]})
+    effects = ablation_effects(scores, "full", {"without x": "less", "absent": "never run"})
+    assert effects["without"].tolist() == ["without x"] and effects["sessions"].tolist() == [3]
+    assert effects["change"].iloc[0] == pytest.approx(-0.1)
+    assert effects["ci_low"].iloc[0] <= -0.1 <= effects["ci_high"].iloc[0]

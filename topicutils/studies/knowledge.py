@@ -1,0 +1,176 @@
+"""What the robot knows when it decides: the discussion's state beside the 88 features, on
+unseen groups.
+
+The study is chapter 09's (:func:`topicutils.studies.generalization.run_study`: every
+session held out once, tuning grouped by session, the natural mix) run once per feature
+set: the paper's 88 features, the 88 with the discussion's state
+(:mod:`topicutils.data.state`) and the state alone. A model is then named with its set,
+``RF-cw · all+state``. :func:`ablation_sets` takes one state feature or one group away at a
+time; :func:`without_the_rule` scores only the utterances where the robot's rule did not
+fire, where the robot's own turn (which the annotator saw) cannot have shaped the label.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topicutils.data.features import feature_set
+from topicutils.data.state import STATE_COLUMNS
+from topicutils.experiments.runner import Cell, ExperimentRunner
+from topicutils.models.baselines import SpeechPauseHeuristic
+from topicutils.studies.generalization import CHANCE, STUDY_TASKS, Study, run_study
+from topicutils.studies.importance import mean_abs, tree_shap
+from topicutils.studies.sessionwise import bootstrap_ci, session_scores
+
+#: The feature sets compared, by what they are.
+FEATURE_SETS = {"the 88 features": "all", "88 + state": "all+state", "state alone": "state"}
+#: Names that are not models of a feature set: the robot's rule and the chance baselines.
+NOT_MODELS = ("SPB",) + CHANCE
+
+
+def labelled(model: str, features: str) -> str:
+    """The name of a model on a feature set in the study's tables."""
+    return model if model in NOT_MODELS else f"{model} · {features}"
+
+
+def _relabel(table: pd.DataFrame, features: str) -> pd.DataFrame:
+    if table.empty or "model" not in table:
+        return table
+    return table.assign(model=table["model"].map(lambda m: labelled(m, features)))
+
+
+def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
+                    feature_sets=tuple(FEATURE_SETS.values()), blends=(), rule: str | None = "SPB") -> Study:
+    """Chapter 09's study once per feature set, on a runner whose utterances carry the
+    state (``session_runner(delay=…)``); the rule and the chance baselines once."""
+    missing = [c for c in STATE_COLUMNS if c not in runner.utterances]
+    if missing:
+        raise ValueError(f"the runner's utterances lack the state's columns {missing}: "
+                         "make it with session_runner(..., delay=2.0)")
+    parts = []
+    for i, features in enumerate(feature_sets):
+        study = run_study(runner, models, splits, tasks, rule=rule if i == 0 else None, blends=blends,
+                          features=features)
+        scores = study.scores if i == 0 else study.scores[~study.scores["model"].isin(CHANCE)]
+        parts.append(Study(*(_relabel(t, features) for t in (study.predictions, study.oof, scores, study.members))))
+    return Study(*(pd.concat([getattr(p, name) for p in parts], ignore_index=True)
+                   for name in ("predictions", "oof", "scores", "members")))
+
+
+def ablation_sets(base: str = "all+state") -> dict[str, str]:
+    """Feature sets that take one thing from ``base`` at a time, by what they take: each
+    state feature, the whole state, the acoustic and the Kinect features."""
+    sets = {f"without {c.removeprefix('state_')}": f"{base}-{c}" for c in STATE_COLUMNS if c in feature_set(base)}
+    sets |= {"without the state": f"{base}-state", "without acoustic": f"{base}-acoustic",
+             "without Kinect": f"{base}-kinect"}
+    return {name: features for name, features in sets.items() if feature_set(features)}
+
+
+def rule_fired(utterances: pd.DataFrame) -> pd.Series:
+    """Whether the robot's speech-and-pause rule fired after each utterance (it then spoke,
+    and the annotator saw it)."""
+    rule = SpeechPauseHeuristic().fit(None)
+    return pd.Series(rule.predict(utterances) != "not appropriate", index=utterances.index)
+
+
+def without_the_rule(runner: ExperimentRunner, predictions: pd.DataFrame) -> pd.DataFrame:
+    """Per task, model and held-out session, the scores on the utterances where the rule
+    did not fire (a :func:`~topicutils.studies.generalization.prediction_table` of the runner)."""
+    fired = rule_fired(runner.utterances).to_numpy()
+    return session_scores(predictions[~fired[predictions["utterance_row"].to_numpy()]])
+
+
+def ablation_effects(scores: pd.DataFrame, full: str, ablated: dict[str, str], metric: str = "f1_macro",
+                     **bootstrap) -> pd.DataFrame:
+    """Per task and ablation (``ablated``: what was taken away → the model's name in
+    ``scores``), the mean change of ``metric`` from the ``full`` model over the sessions both
+    were scored on, with its bootstrap interval over sessions (negative: the part helped)."""
+    rows = []
+    compared = scores[scores["model"].isin([full, *ablated.values()])]
+    for task_name, part in compared.groupby("task", sort=False):
+        wide = part.pivot(index="holdout_session", columns="model", values=metric)
+        if full not in wide:
+            continue
+        for what, name in ablated.items():
+            if name not in wide:
+                continue
+            change = (wide[name] - wide[full]).dropna()
+            low, high = bootstrap_ci(change, **bootstrap)
+            rows.append(dict(task=task_name, without=what, change=float(change.mean()), ci_low=low, ci_high=high,
+                             sessions=len(change)))
+    return pd.DataFrame(rows)
+
+
+def explain_state(runner: ExperimentRunner, model: str, splits, task_name: str = "three_class",
+                  features: str = "all+state") -> tuple[pd.DataFrame, pd.DataFrame]:
+    """SHAP values of a tree model's first fold model of each held-out session in
+    ``splits``, on that session's rows: the mean |SHAP| per feature and class (features
+    by importance), and per row the state's raw values beside their SHAP values per class
+    (``shap[<class>]/<feature>``)."""
+    values, raw, prepared_names = [], [], None
+    for split in splits:
+        cell = Cell("all", split, model, (task_name,), features)
+        pipeline = runner.fitted(cell, task_name).members[0]
+        columns = runner.cell_columns(cell, task_name)
+        view, X, _ = runner.task_data("all", split, task_name, columns)
+        held = X.iloc[view.evaluate["holdout"]]
+        shap_values, prepared, _ = tree_shap(pipeline, held)
+        values.append(shap_values)
+        raw.append(held[[c for c in STATE_COLUMNS if c in columns]])
+        prepared_names, classes = list(prepared.columns), list(pipeline[-1].classes_)
+    stacked = np.concatenate(values)
+    importance = mean_abs(stacked, prepared_names, classes)
+    state = [c for c in STATE_COLUMNS if c in prepared_names]
+    shap_columns = {f"shap[{k}]/{c}": stacked[:, prepared_names.index(c), j]
+                    for j, k in enumerate(classes) for c in state}
+    rows = pd.concat(raw, ignore_index=True).assign(**shap_columns)
+    return importance, rows
+
+
+def best_of(summary: pd.DataFrame, task_name: str, features: str) -> pd.Series:
+    """The row of a :func:`~topicutils.studies.sessionwise.summarise` table for the model of
+    a feature set with the highest mean on a task."""
+    suffix = f" · {features}"
+    part = summary[(summary["task"] == task_name) & summary["model"].str.endswith(suffix)]
+    if part.empty:
+        raise ValueError(f"no model on feature set {features!r} was scored on {task_name!r}")
+    return part.sort_values("mean").iloc[-1]
+
+
+def _verdict(pair: pd.Series, level: float = 0.05) -> str:
+    """A paired comparison in words: better or worse where the Wilcoxon test says so."""
+    if pair["wilcoxon_p"] >= level:
+        return "not distinguishable from"
+    return "better than" if pair["mean_difference"] > 0 else "worse than"
+
+
+def _aim(mean: float, aim: float) -> str:
+    return "reached" if mean >= aim else f"not reached, {aim - mean:.2f} short"
+
+
+def findings(summary: pd.DataFrame, unfired: pd.DataFrame, against_88: pd.DataFrame, importance: pd.DataFrame,
+             aims: dict[str, float]) -> dict:
+    """The numbers a recap states: per task (``step1``, ``three``) the best model with the
+    state and without it and their means, the state alone, the state's gain over all
+    utterances and where the rule did not fire (``unfired``: a summary of
+    :func:`without_the_rule`), the best's wins and losses against the best 88-feature model
+    on step 1, the most important state feature and its rank, and whether each aim was met."""
+    out = {}
+    unfired_means = unfired.set_index(["task", "model"])["mean"]
+    for task_name, key in (("step1", "step1"), ("three_class", "three")):
+        with_state, without = best_of(summary, task_name, "all+state"), best_of(summary, task_name, "all")
+        out |= {f"best_{key}_state": with_state["model"], f"best_{key}_state_f1": with_state["mean"],
+                f"best_{key}_state_low": with_state["ci_low"], f"best_{key}_state_high": with_state["ci_high"],
+                f"best_{key}_all": without["model"], f"best_{key}_all_f1": without["mean"],
+                f"state_alone_{key}": best_of(summary, task_name, "state")["mean"],
+                f"gain_{key}": with_state["mean"] - without["mean"],
+                f"gain_unfired_{key}": unfired_means[(task_name, with_state["model"])]
+                - unfired_means[(task_name, without["model"])],
+                f"{key}_aim": _aim(with_state["mean"], aims[task_name])}
+        pair = against_88.set_index(["task", "model"]).loc[(task_name, with_state["model"])]
+        out |= {f"p_{key}": float(pair["wilcoxon_p"]), f"verdict_{key}": _verdict(pair)}
+    paired = against_88.set_index(["task", "model"]).loc[("step1", out["best_step1_state"])]
+    state = [f for f in importance.index if f in STATE_COLUMNS]
+    return out | dict(state_wins=int(paired["wins"]), state_losses=int(paired["losses"]), top_state=state[0],
+                      top_state_rank=list(importance.index).index(state[0]) + 1)
