@@ -42,6 +42,7 @@ from topicutils.report import results
 from topicutils.report.parameters import check_namespace
 from topicutils.report.plots import (
                                        plot_ablation,
+                                       plot_delay_curve,
                                        plot_importance_bars,
                                        plot_replay_summary,
                                        plot_session_intervals,
@@ -56,9 +57,13 @@ from topicutils.studies.knowledge import (
                                        ablation_effects,
                                        ablation_sets,
                                        best_of,
+                                       delay_curve,
+                                       delay_findings,
+                                       delay_runner,
                                        explain_state,
                                        findings,
                                        labelled,
+                                       replay_findings,
                                        run_state_study,
                                        without_the_rule,
 )
@@ -72,6 +77,8 @@ VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
 DELAY: float = 2.0  # the decision delay, seconds after the utterance's end (the paper's: 2)
 MODELS: str = "RF-cw HGB LR"  # the models of the study (QUICK: RF-cw)
 ABLATED: str = "RF-cw"  # the model of the ablations, of the SHAP values (a tree model) and of the moderator
+DELAYS: str = "0 0.5 1 1.5 2"  # the decision delays compared, seconds (QUICK: 0 and 2, step 1 only)
+BUDGET: float = 0.05  # the untimely changes allowed, as a share of the 'not appropriate' utterances
 AIM_STEP1: float = 0.80  # the macro F1 this study aims at on unseen sessions, step 1
 AIM_THREE: float = 0.58  # and on three classes
 
@@ -178,6 +185,27 @@ plot_importance_bars(importance, top=15, title=f"{ABLATED} on the 88 features an
 plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", "state_silence"], "needed");
 
 # %% [markdown]
+# ## How early can it decide?
+# The robot waits {glue:text}`delay:.1f` s after every utterance; a human moderator does not
+# wait that long. At a shorter delay it has heard less: the silence is capped there, and
+# the after features are rebuilt from the 4 Hz samples heard by then
+# ({mod}`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
+# at 0 s there are none). {glue:text}`ablated` on the 88 features with the state, on the same
+# held-out sessions, at each delay:
+
+# %%
+delays = (0.0, 2.0) if QUICK else tuple(float(d) for d in DELAYS.split())
+by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS), [ABLATED], splits,
+                               tasks=("step1",) if QUICK else ("three_class", "step1"), feature_sets=("all+state",),
+                               rule=None)
+            for d in delays}
+curve = delay_curve(by_delay, runner.utterances, budget=BUDGET, random_state=SEED)
+curve.round(3)
+
+# %%
+plot_delay_curve(curve, BUDGET);
+
+# %% [markdown]
 # ## The moderator with the state
 # Chapter 10's moderator, {glue:text}`ablated` on step 1, trained on every session but
 # one and replaying that one online, once on the 88 features and once with the state. It
@@ -201,15 +229,12 @@ plot_replay_summary(per_session);
 # %%
 results.record("12_what_the_robot_knows", summary=summary, topics=topics, against_88=against_88,
                against_rule=against_rule.reset_index(), unfired=unfired, effects=effects, importance=importance.head(30),
-               replayed=per_session, moderators=moderators)
+               replayed=per_session, moderators=moderators, delays=curve)
 results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(topics), delay=DELAY, ablated=ABLATED,
              topics=int(topics["topics"].sum()), changes=int(topics["changes"].sum()),
              follow_ups=int(topics["follow_ups"].sum()), starts_without_robot=int(topics["starts_without_robot"].sum()),
              spb_step1=value(summary, model="SPB", task="step1"), aim_step1=AIM_STEP1, aim_three=AIM_THREE,
-             n_replayed=len(replayed), **{f"{key}_{way}": float(moderators.loc[name, column])
-                                          for name, way in (("88 features", "all"), ("88 + state", "state"), ("rule", "rule"))
-                                          for key, column in (("untimely", "untimely_share"), ("caught", "caught_share"),
-                                                              ("replay_f1", "f1_macro"))},
+             n_replayed=len(replayed), budget=BUDGET, **delay_findings(curve, BUDGET), **replay_findings(moderators),
              **findings(summary, unfired, against_88, importance, {"step1": AIM_STEP1, "three_class": AIM_THREE}));
 
 # %% [markdown]
@@ -244,6 +269,9 @@ results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(top
 #   {glue:text}`gain_step1:+.2f` and {glue:text}`gain_three:+.2f`).
 # - The state feature that moves {glue:text}`ablated`'s three-class decisions most is
 #   {glue:text}`top_state`, ranked {glue:text}`top_state_rank` of all its features by mean |SHAP|.
+# - Deciding at once instead of at 2 s, step 1's macro F1 goes from {glue:text}`f1_at_2s:.2f`
+#   to {glue:text}`f1_at_0s:.2f`; within {glue:text}`budget:.0%` untimely changes, the topic
+#   ends caught go from {glue:text}`budget_caught_at_2s:.0%` to {glue:text}`budget_caught_at_0s:.0%`.
 # - Replayed online over {glue:text}`n_replayed` sessions, the moderator with the state changes
 #   the topic at {glue:text}`untimely_state:.0%` of the *not appropriate* utterances and catches
 #   {glue:text}`caught_state:.0%` of the topic ends; on the 88 features alone,

@@ -232,6 +232,9 @@ def check_12_what_the_robot_knows(recorded, data_dir):
     moderators = _records(recorded, "moderators").set_index("model")
     assert set(moderators.index) == {"88 features", "88 + state", "rule"} and recorded["recap"]["n_replayed"] == 2
     assert moderators.loc["88 + state", "caught_share"] > moderators.loc["rule", "caught_share"]
+    delays = _records(recorded, "delays").set_index("delay")
+    assert list(delays.index) == [0.0, 2.0] and (delays["f1_step1"] > 0.5).all()
+    assert delays.loc[2.0, "caught_at_5%"] >= delays.loc[0.0, "caught_at_5%"]  # hearing the silence helps
 
 
 CHECKS = {"00_reproduction": check_00_reproduction, "01_data": check_01_data, "02_features": check_02_features, "03_models": check_03_models,

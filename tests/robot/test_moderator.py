@@ -14,7 +14,8 @@ import pytest
 from topicutils.data.dataset import PAPER_VARIANT, load_utterances
 from topicutils.data.features import feature_set
 from topicutils.robot.moderator import FixedStats, Moderator, ModeratorError, OnlineStats, train_moderator
-from topicutils.robot.replay import judge, replay, topic_ends
+from topicutils.robot.replay import judge, replay
+from topicutils.studies.sessionwise import topic_ends
 
 HELD_OUT = "2022-06-29_08-18-34"
 

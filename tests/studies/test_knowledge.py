@@ -107,3 +107,18 @@ def test_ablation_effects_are_paired_differences_over_sessions():
     assert effects["without"].tolist() == ["without x"] and effects["sessions"].tolist() == [3]
     assert effects["change"].iloc[0] == pytest.approx(-0.1)
     assert effects["ci_low"].iloc[0] <= -0.1 <= effects["ci_high"].iloc[0]
+
+
+def test_topic_ends_caught_within_a_budget_of_untimely_changes_by_hand():
+    from topicutils.studies.knowledge import caught_and_untimely, caught_within
+
+    # one session: two topic ends, (1, 2) and (5, 5); four live rows
+    timeline = pd.DataFrame({"holdout_session": "s", "model": "m",
+                             "y": ["not appropriate", "appropriate/needed", "appropriate/needed", "not appropriate",
+                                   "not appropriate", "appropriate/needed", "not appropriate"],
+                             "p_change": [0.1, 0.3, 0.9, 0.8, 0.2, 0.6, 0.05]})
+    at_half = caught_and_untimely(timeline, timeline["p_change"] >= 0.5)
+    assert at_half == {"untimely_share": 0.25, "caught_share": 1.0, "topic_ends": 2}
+    assert caught_within(timeline, 0.0) == 0.5  # above 0.8: only the 0.9 row, one end of two
+    assert caught_within(timeline, 0.25) == 1.0  # one live row may change (the 0.8): both ends
+    assert caught_within(timeline, 1.0) == 1.0

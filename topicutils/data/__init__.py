@@ -5,7 +5,8 @@
 - :mod:`~topicutils.data.dataset` – ``load_utterances()``: every session's aggregated
   features in one checked table (:class:`~topicutils.data.dataset.DatasetError` otherwise);
 - :mod:`~topicutils.data.sequences` – ``load_sequences()``: the 4 Hz sequences, aligned;
-- :mod:`~topicutils.data.state` – the discussion's state at the decision: silence, topic, time.
+- :mod:`~topicutils.data.state` – the discussion's state at the decision: silence, topic, time;
+- :mod:`~topicutils.data.delays` – the after features as heard by a shorter decision delay.
 
 May import: :mod:`topicutils.utils`.
 """

@@ -630,3 +630,28 @@ def plot_state_dependence(rows: pd.DataFrame, features, label: str = "needed") -
     sns.despine(fig)
     fig.tight_layout()
     return fig
+
+
+def plot_delay_curve(curve: pd.DataFrame, budget: float = 0.05) -> plt.Figure:
+    """Against the decision delay: macro F1 on unseen sessions (step 1 with its bootstrap
+    interval, three classes), and step 1's untimely changes and topic ends caught at the
+    most probable class, with the topic ends caught within a ``budget`` of untimely changes."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.4))
+    for model, part in curve.groupby("model", sort=False):
+        part = part.sort_values("delay")
+        line, = left.plot(part["delay"], part["f1_step1"], marker="o", label=f"{model}, step 1")
+        left.fill_between(part["delay"], part["low_step1"], part["high_step1"], color=line.get_color(), alpha=0.15)
+        if "f1_three" in part:
+            left.plot(part["delay"], part["f1_three"], marker="s", ls="--", color=line.get_color(),
+                      label=f"{model}, three classes")
+        right.plot(part["delay"], part["caught_share"], marker="o", color="#8C5A9E", label="topic ends caught")
+        right.plot(part["delay"], part["untimely_share"], marker="o", color="#C44E52", label="untimely changes")
+        right.plot(part["delay"], part[f"caught_at_{budget:.0%}"], marker="^", color="#4C72B0",
+                   label=f"caught, at most {budget:.0%} untimely")
+    left.set(xlabel="decision delay after the utterance's end (s)", ylabel="macro F1 on unseen sessions")
+    right.set(xlabel="decision delay after the utterance's end (s)", ylabel="share", ylim=(-0.02, 1.02))
+    for ax in (left, right):
+        ax.legend(frameon=False, fontsize=7)
+    sns.despine(fig)
+    fig.tight_layout()
+    return fig

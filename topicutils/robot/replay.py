@@ -15,6 +15,7 @@ import pandas as pd
 from topicutils.data.state import robot_events
 from topicutils.protocol.tasks import NOT_APPROPRIATE
 from topicutils.robot.moderator import Moderator, ModeratorError
+from topicutils.studies.sessionwise import topic_ends
 
 TIMELINE_COLUMNS = ["utterance", "start", "end", "participant", "label", "decision", "p_change", "rule"]
 
@@ -60,13 +61,6 @@ def _stream(moderator: Moderator, rows: pd.DataFrame) -> list[tuple[str, object]
                              f"{rows['session'].iloc[0]} have no pause in the dataset (the recording ended): a "
                              "moderator that reads the silence cannot decide there; replay the paper's sessions")
     return robot_events(rows)
-
-
-def topic_ends(labels: pd.Series) -> list[tuple[int, int]]:
-    """The runs of consecutive *appropriate*/*needed* utterances, as (first, last) positions."""
-    possible = (np.asarray(labels, dtype=str) != NOT_APPROPRIATE).astype(int)
-    edges = np.diff(np.concatenate([[0], possible, [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
 def judge(timeline: pd.DataFrame, column: str = "decision") -> dict:

@@ -15,13 +15,16 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topicutils.data.delays import at_delay
 from topicutils.data.features import feature_set
-from topicutils.data.state import STATE_COLUMNS
+from topicutils.data.sequences import load_sequences
+from topicutils.data.state import DECISION_DELAY, STATE_COLUMNS
 from topicutils.experiments.runner import Cell, ExperimentRunner
 from topicutils.models.baselines import SpeechPauseHeuristic
-from topicutils.studies.generalization import CHANCE, STUDY_TASKS, Study, run_study
+from topicutils.protocol.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
+from topicutils.studies.generalization import CHANCE, STUDY_TASKS, Study, run_study, session_runner
 from topicutils.studies.importance import mean_abs, tree_shap
-from topicutils.studies.sessionwise import bootstrap_ci, session_scores
+from topicutils.studies.sessionwise import bootstrap_ci, session_scores, summarise, topic_ends
 
 #: The feature sets compared, by what they are.
 FEATURE_SETS = {"the 88 features": "all", "88 + state": "all+state", "state alone": "state"}
@@ -41,7 +44,7 @@ def _relabel(table: pd.DataFrame, features: str) -> pd.DataFrame:
 
 
 def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
-                    feature_sets=tuple(FEATURE_SETS.values()), blends=(), rule: str | None = "SPB") -> Study:
+                    feature_sets=tuple(FEATURE_SETS.values()), blends=(), rule: str | None = "SPB") -> Study:  # noqa: B008
     """Chapter 09's study once per feature set, on a runner whose utterances carry the
     state (``session_runner(delay=…)``); the rule and the chance baselines once."""
     missing = [c for c in STATE_COLUMNS if c not in runner.utterances]
@@ -174,3 +177,94 @@ def findings(summary: pd.DataFrame, unfired: pd.DataFrame, against_88: pd.DataFr
     state = [f for f in importance.index if f in STATE_COLUMNS]
     return out | dict(state_wins=int(paired["wins"]), state_losses=int(paired["losses"]), top_state=state[0],
                       top_state_rank=list(importance.index).index(state[0]) + 1)
+
+
+def delay_runner(variant: str = "public", delay: float = DECISION_DELAY, **settings) -> ExperimentRunner:
+    """The session-wise runner on the utterances as the robot has them ``delay`` seconds
+    after each end: the after features rebuilt from the 4 Hz samples heard by then
+    (:func:`topicutils.data.delays.at_delay`, at 2 s too) and the state at that delay."""
+    runner = session_runner(variant, delay=delay, **settings)
+    sequences = load_sequences(runner.utterances, settings.get("data_dir"))
+    return ExperimentRunner(at_delay(runner.utterances, sequences, delay), runner.splitter, quick=runner.quick,
+                            n_select=runner.n_select, inner="session", keep_predictions=True, n_jobs=runner.n_jobs,
+                            data_dir=settings.get("data_dir"), client=runner.client)
+
+
+def timelines(predictions: pd.DataFrame, utterances: pd.DataFrame, task_name: str = "step1") -> pd.DataFrame:
+    """A :func:`~topicutils.studies.generalization.prediction_table`'s rows of a binary task
+    in time order within each held-out session and model, with the utterance's end and
+    P(change) (``p_change``)."""
+    rows = predictions[predictions["task"] == task_name].copy()
+    rows["end_0"] = utterances["end_0"].to_numpy()[rows["utterance_row"].to_numpy()]
+    rows["p_change"] = rows[f"p[{APPROPRIATE_OR_NEEDED}]"]
+    return rows.sort_values(["model", "holdout_session", "end_0"], kind="mergesort").reset_index(drop=True)
+
+
+def caught_and_untimely(timeline: pd.DataFrame, change) -> dict:
+    """Over one or more sessions' timelines (:func:`timelines`) and a decision per row
+    (``change``: True where the robot changes topic): the share of *not appropriate* rows it
+    changes at (untimely), and the share of topic ends (runs of *appropriate/needed*
+    rows, per session) where it changes at least once (caught)."""
+    change = np.asarray(change, dtype=bool)
+    live = timeline["y"].to_numpy(dtype=str) == NOT_APPROPRIATE
+    caught = ends = 0
+    for positions in timeline.groupby("holdout_session", sort=False).indices.values():
+        for first, last in topic_ends(timeline["y"].to_numpy(dtype=str)[positions]):
+            ends += 1
+            caught += bool(change[positions[first:last + 1]].any())
+    return {"untimely_share": float((change & live).sum() / max(live.sum(), 1)),
+            "caught_share": caught / max(ends, 1), "topic_ends": ends}
+
+
+def delay_curve(studies: dict[float, Study], utterances: pd.DataFrame, budget: float = 0.05, **bootstrap) -> pd.DataFrame:
+    """Per decision delay and model: step 1's and the three classes' mean macro F1 over the
+    held-out sessions (with the bootstrap interval), the untimely changes and topic ends
+    caught at the most probable class, and the topic ends caught at the lowest threshold on
+    P(change) whose untimely changes stay within ``budget`` on the pooled sessions (a point
+    of the curve, read off the held-out rows, not a threshold chosen in advance)."""
+    rows = []
+    for delay, study in studies.items():
+        summary = summarise(study.scores, **bootstrap).set_index(["task", "model"])
+        for model, timeline in timelines(study.predictions, utterances).groupby("model", sort=False):
+            at_half = caught_and_untimely(timeline, timeline["pred"] != NOT_APPROPRIATE)
+            row = dict(delay=delay, model=model, f1_step1=summary.at[("step1", model), "mean"],
+                       low_step1=summary.at[("step1", model), "ci_low"], high_step1=summary.at[("step1", model), "ci_high"],
+                       untimely_share=at_half["untimely_share"], caught_share=at_half["caught_share"])
+            if ("three_class", model) in summary.index:
+                row["f1_three"] = summary.at[("three_class", model), "mean"]
+            row[f"caught_at_{budget:.0%}"] = caught_within(timeline, budget)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def caught_within(timeline: pd.DataFrame, budget: float) -> float:
+    """The share of topic ends caught at the lowest threshold on P(change) whose untimely
+    changes stay within ``budget`` (a share of the *not appropriate* rows) over the
+    timeline's rows: a change is said where P(change) reaches the threshold."""
+    score = timeline["p_change"].to_numpy(float)
+    live = np.sort(score[timeline["y"].to_numpy(dtype=str) == NOT_APPROPRIATE])[::-1]
+    allowed = int(np.floor(budget * len(live)))  # untimely changes within the budget
+    if allowed >= len(live):
+        threshold = -np.inf
+    else:  # just above the first live score past the budget: a change there would be one too many
+        above = score[score > live[allowed]]
+        threshold = above.min() if len(above) else np.inf
+    return caught_and_untimely(timeline, score >= threshold)["caught_share"]
+
+
+def delay_findings(curve: pd.DataFrame, budget: float) -> dict:
+    """The numbers a recap states of :func:`delay_curve` at its shortest and longest delay:
+    step 1's macro F1 (``f1_at_<d>s``), the topic ends caught at the most probable class
+    (``caught_at_<d>s``) and within the budget (``budget_caught_at_<d>s``)."""
+    rows = curve.set_index("delay")
+    return {f"{key}_at_{d:g}s": float(rows.loc[d, column]) for d in (rows.index.min(), rows.index.max())
+            for key, column in (("f1", "f1_step1"), ("caught", "caught_share"),
+                                ("budget_caught", f"caught_at_{budget:.0%}"))}
+
+
+def replay_findings(moderators: pd.DataFrame) -> dict:
+    """The untimely changes, topic ends caught and macro F1 of replayed moderators (rows
+    ``88 features``, ``88 + state``, ``rule``; columns as chapter 10 scores them) by name."""
+    ways = {"88 features": "all", "88 + state": "state", "rule": "rule"}
+    return {f"{key}_{way}": float(moderators.loc[name, column]) for name, way in ways.items()
+            for key, column in (("untimely", "untimely_share"), ("caught", "caught_share"), ("replay_f1", "f1_macro"))}

@@ -25,6 +25,14 @@ SESSION_KEYS = ["task", "model", "holdout_session"]
 CHANGE, STAY = f"p[{APPROPRIATE_OR_NEEDED}]", f"p[{NOT_APPROPRIATE}]"
 
 
+def topic_ends(labels) -> list[tuple[int, int]]:
+    """The runs of consecutive *appropriate*/*needed* utterances, as (first, last) positions,
+    of a session's labels in time order: the moments a robot should catch."""
+    possible = (np.asarray(labels, dtype=str) != NOT_APPROPRIATE).astype(int)
+    edges = np.diff(np.concatenate([[0], possible, [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
 def says_yes_or_no(change_score) -> bool:
     """Whether a model's scores of change take two values at most (a rule that decides
     without a graded score, which has no curve to threshold or calibrate)."""
