@@ -158,6 +158,8 @@ def test_searched_networks_leave_the_process_for_the_disk_once_their_cells_are_c
     rows = runner.predictions(cells[1])["step2"]["sets"]["test"]
     scores = ensemble_scores(fitted.members, X.iloc[view.evaluate["test"]], task("step2").classes)
     np.testing.assert_allclose(scores, rows["scores"], atol=1e-6)  # the very models that were scored
+    scaler = fitted.members[0].named_steps["scale"]  # kept without the rows it read at fit: step 2's many
+    assert scaler.context is None and scaler.unseen_rows is None
 
 
 def test_any_grouped_splitter_plugs_in():

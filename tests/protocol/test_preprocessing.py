@@ -165,3 +165,25 @@ def test_the_state_is_not_scored_by_a_held_out_participants_own_rows():
         assert moved == (steps[0][1].unscaled is None)  # the state: only a scaler told to z-score it looks ahead
     np.testing.assert_array_equal(now[["state_session_seconds", "state_topic_index"]],  # the preprocessing's
                                   held.loc[early, ["state_session_seconds", "state_topic_index"]])
+
+
+def test_a_kept_model_lets_go_of_the_rows_its_scalers_read_and_transforms_as_before(tmp_path):
+    import joblib
+    from imblearn.pipeline import Pipeline
+
+    from topicutils.protocol.preprocessing import without_rows
+
+    frame = _frame()
+    wide = pd.DataFrame({sequence_column("x", t): frame["x"].to_numpy() + t for t in range(3)}
+                        | {"participant": frame["participant"]})
+    rows = pd.concat([wide] * 50, ignore_index=True)  # the rows a step-2 scaler is given: many
+    fitted = Pipeline([("scale", SequenceScaler(n_steps=3, context=rows, unseen_rows=rows))]).fit(wide.iloc[::2])
+    flat = make_preprocessor(["x"], context=frame.iloc[1::2], unseen_rows=frame).fit(frame.iloc[::2])
+    before = fitted.transform(wide), flat.transform(frame)
+    sizes = [joblib.dump(fitted, tmp_path / "with.joblib") and (tmp_path / "with.joblib").stat().st_size]
+    assert without_rows(fitted) is fitted and without_rows(flat) is flat
+    sizes.append(joblib.dump(fitted, tmp_path / "without.joblib") and (tmp_path / "without.joblib").stat().st_size)
+    assert fitted.named_steps["scale"].context is None and flat.named_steps["zscore"].unseen_rows is None
+    pd.testing.assert_frame_equal(fitted.transform(wide), before[0])
+    pd.testing.assert_frame_equal(flat.transform(frame), before[1])
+    assert sizes[1] < sizes[0] / 10

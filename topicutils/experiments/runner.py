@@ -46,7 +46,13 @@ from topicutils.data.sequences import load_sequences, sequence_column, wide_sequ
 from topicutils.experiments.backends import client_from_env, map_batches
 from topicutils.models.registry import CLASSIC_MODELS, MODELS, SEQUENCE_MODELS, STRONGER_MODELS, ModelSpec, model  # noqa: F401
 from topicutils.protocol.evaluate import UNSEEN, TwoStepDecision, ensemble_scores, score_members
-from topicutils.protocol.preprocessing import SequenceScaler, make_preprocessor, preprocessing_steps, unseen_as
+from topicutils.protocol.preprocessing import (
+    SequenceScaler,
+    make_preprocessor,
+    preprocessing_steps,
+    unseen_as,
+    without_rows,
+)
 from topicutils.protocol.sampling import make_balancer
 from topicutils.protocol.splits import PaperSplit, Split
 from topicutils.protocol.tasks import GROUPS as GROUP_SIZES
@@ -667,6 +673,10 @@ def _load_fitted(path: Path) -> Fitted:
 
 
 def _dump_fitted(path: Path, value: Fitted) -> None:
+    """Keep a fitted model on disk, without the rows its scalers read at fit (only their
+    statistics transform: :func:`topicutils.protocol.preprocessing.without_rows`)."""
+    for member in value.members:
+        without_rows(member)
     atomic_write(path, lambda partial: joblib.dump(tuple(value), partial))
 
 

@@ -211,18 +211,34 @@ def preprocessing_stages(X: pd.DataFrame, columns: list[str], **settings) -> dic
     return stages
 
 
-def participant_scalers(estimator):
-    """Every :class:`ParticipantScaler` inside a (fitted) estimator: its steps, parameters
-    and fitted attributes that are estimators, searched through."""
-    if isinstance(estimator, ParticipantScaler):
+def _inside(estimator, kind):
+    """Every instance of ``kind`` inside a (fitted) estimator: its steps, parameters and
+    fitted attributes that are estimators, searched through."""
+    if isinstance(estimator, kind):
         yield estimator
-    elif isinstance(estimator, (list, tuple)):
+    if isinstance(estimator, (list, tuple)):
         for part in estimator:
-            yield from participant_scalers(part)
+            yield from _inside(part, kind)
     elif isinstance(estimator, BaseEstimator):
         for value in vars(estimator).values():
             if isinstance(value, (BaseEstimator, list, tuple)):
-                yield from participant_scalers(value)
+                yield from _inside(value, kind)
+
+
+def participant_scalers(estimator):
+    """Every :class:`ParticipantScaler` inside a (fitted) estimator: its steps, parameters
+    and fitted attributes that are estimators, searched through."""
+    yield from _inside(estimator, ParticipantScaler)
+
+
+def without_rows(estimator):
+    """Let go of the rows the scalers inside a fitted estimator read at fit (``context``,
+    ``unseen_rows``), to keep the fitted model: a fitted scaler transforms with the
+    statistics it learnt from them, never the rows; the estimator, changed in place, is
+    returned. A step-2 sequence network's rows are most of its file otherwise."""
+    for scaler in list(_inside(estimator, RowsShared)):
+        scaler.context = scaler.unseen_rows = None
+    return estimator
 
 
 @contextmanager
