@@ -29,7 +29,7 @@
 # rule uses two of it (60 s of speech on the topic, 2 s of silence; Sec. IV-D). This
 # chapter adds it as a third group of features beside the acoustic and the Kinect ones,
 # each computed from what has happened by the decision time
-# ({mod}`topicutils.data.state`; a test changes everything after that time and checks that no
+# (`topicutils.data.state`; a test changes everything after that time and checks that no
 # feature of an earlier decision moves), and runs chapter 09's study with it: every session
 # held out once, tuning grouped by session, the natural mix of classes.
 
@@ -189,7 +189,7 @@ plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", 
 # The robot waits {glue:text}`delay:.1f` s after every utterance; a human moderator does not
 # wait that long. At a shorter delay it has heard less: the silence is capped there, and
 # the after features are rebuilt from the 4 Hz samples heard by then
-# ({mod}`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
+# (`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
 # at 0 s there are none). {glue:text}`ablated` on the 88 features with the state, on the same
 # held-out sessions, at each delay:
 
