@@ -75,9 +75,12 @@ SEED: int = 0  # the bootstrap's seed
 N_JOBS: int = 2  # parallel jobs of the grid searches
 VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
 DELAY: float = 2.0  # the decision delay, seconds after the utterance's end (the paper's: 2)
-MODELS: str = "RF-cw HGB LR"  # the models of the study (QUICK: RF-cw)
+MODELS: str = "RF-cw HGB LR GRU"  # the models of the study (QUICK: RF-cw); the GRU reads the state at every step
+RNN_HIDDEN: str = "16 32"  # the GRU's hidden sizes searched here, as in chapter 09
+RNN_BATCH: int = 32  # and its one batch size
 ABLATED: str = "RF-cw"  # the model of the ablations, of the SHAP values (a tree model) and of the moderator
 DELAYS: str = "0 0.5 1 1.5 2"  # the decision delays compared, seconds (QUICK: 0 and 2, step 1 only)
+DELAY_MODELS: str = "RF-cw GRU"  # the models compared at each delay (QUICK: RF-cw); the GRU hears the samples so far
 BUDGET: float = 0.05  # the untimely changes allowed, as a share of the 'not appropriate' utterances
 AIM_STEP1: float = 0.80  # the macro F1 this study aims at on unseen sessions, step 1
 AIM_THREE: float = 0.58  # and on three classes
@@ -87,7 +90,8 @@ check_namespace(globals())
 results.reset("12_what_the_robot_knows")
 models = ("RF-cw",) if QUICK else tuple(MODELS.split())
 tasks = ("three_class", "step1") if QUICK else STUDY_TASKS
-runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, delay=DELAY)
+light = {"GRU": {"hidden_size": [int(h) for h in RNN_HIDDEN.split()], "batch_size": [RNN_BATCH]}}
+runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, delay=DELAY, grids=light)
 splits = held_out(runner, per_size=1 if QUICK else None)
 f"{len(splits)} held-out sessions, models {', '.join(models)}, decisions {DELAY:g} s after each utterance's end"
 
@@ -190,12 +194,13 @@ plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", 
 # wait that long. At a shorter delay it has heard less: the silence is capped there, and
 # the after features are rebuilt from the 4 Hz samples heard by then
 # (`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
-# at 0 s there are none). {glue:text}`ablated` on the 88 features with the state, on the same
-# held-out sessions, at each delay:
+# at 0 s there are none); a sequence model hears the 4 Hz samples up to the delay. Each model
+# on the 88 features with the state, on the same held-out sessions, at each delay:
 
 # %%
 delays = (0.0, 2.0) if QUICK else tuple(float(d) for d in DELAYS.split())
-by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS), [ABLATED], splits,
+at_delays = ("RF-cw",) if QUICK else tuple(DELAY_MODELS.split())
+by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS, grids=light), at_delays, splits,
                                tasks=("step1",) if QUICK else ("three_class", "step1"), feature_sets=("all+state",),
                                rule=None)
             for d in delays}
@@ -234,7 +239,8 @@ results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(top
              topics=int(topics["topics"].sum()), changes=int(topics["changes"].sum()),
              follow_ups=int(topics["follow_ups"].sum()), starts_without_robot=int(topics["starts_without_robot"].sum()),
              spb_step1=value(summary, model="SPB", task="step1"), aim_step1=AIM_STEP1, aim_three=AIM_THREE,
-             n_replayed=len(replayed), budget=BUDGET, **delay_findings(curve, BUDGET), **replay_findings(moderators),
+             n_replayed=len(replayed), budget=BUDGET, **delay_findings(curve, BUDGET, labelled(ABLATED, "all+state")),
+             **replay_findings(moderators),
              **findings(summary, unfired, against_88, importance, {"step1": AIM_STEP1, "three_class": AIM_THREE}));
 
 # %% [markdown]
@@ -269,7 +275,7 @@ results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(top
 #   {glue:text}`gain_step1:+.2f` and {glue:text}`gain_three:+.2f`).
 # - The state feature that moves {glue:text}`ablated`'s three-class decisions most is
 #   {glue:text}`top_state`, ranked {glue:text}`top_state_rank` of all its features by mean |SHAP|.
-# - Deciding at once instead of at 2 s, step 1's macro F1 goes from {glue:text}`f1_at_2s:.2f`
+# - Deciding at once instead of at 2 s, {glue:text}`ablated`'s step-1 macro F1 goes from {glue:text}`f1_at_2s:.2f`
 #   to {glue:text}`f1_at_0s:.2f`; within {glue:text}`budget:.0%` untimely changes, the topic
 #   ends caught go from {glue:text}`budget_caught_at_2s:.0%` to {glue:text}`budget_caught_at_0s:.0%`.
 # - Replayed online over {glue:text}`n_replayed` sessions, the moderator with the state changes

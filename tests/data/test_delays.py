@@ -58,3 +58,13 @@ def test_only_the_after_features_change_with_the_delay(data):
         rebuilt_after(sequences, 3.0)
     with pytest.raises(ValueError, match="not an after feature"):
         statistic("acoustic_duration")
+
+
+def test_the_sequences_heard_by_a_delay_miss_the_later_samples(data):
+    from topicutils.data.delays import heard_sequences
+
+    _, sequences = data
+    heard = heard_sequences(sequences, 1.0)
+    offsets = np.asarray(SEQUENCE_OFFSETS)
+    assert np.isnan(heard.values[:, offsets > 1.0]).all()
+    np.testing.assert_array_equal(heard.values[:, offsets <= 1.0], sequences.values[:, offsets <= 1.0])

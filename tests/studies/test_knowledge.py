@@ -122,3 +122,19 @@ def test_topic_ends_caught_within_a_budget_of_untimely_changes_by_hand():
     assert caught_within(timeline, 0.0) == 0.5  # above 0.8: only the 0.9 row, one end of two
     assert caught_within(timeline, 0.25) == 1.0  # one live row may change (the 0.8): both ends
     assert caught_within(timeline, 1.0) == 1.0
+
+
+def test_a_sequence_model_reads_the_state_at_every_step_and_learns_from_it():
+    from conftest import synthetic_sequences
+
+    table = _with_planted_state()
+    runner = ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), quick=True, n_select=1, cv=3, n_jobs=1,
+                              inner="session", keep_predictions=True, sequences=synthetic_sequences(table, signal=0.0))
+    columns = runner.columns("all+state", "sequence")
+    assert "state_topic_prompts@16" in columns and "state_topic_prompts@00" in columns
+    _, X, _ = runner.task_data("all", 0, "step1", columns)
+    steps = X[[f"state_topic_prompts@{t:02d}" for t in range(17)]].to_numpy()
+    assert (steps == table["state_topic_prompts"].to_numpy()[:, None]).all()  # the same value at every step
+    cells = grid(["all"], ["GRU"], [0, 1], tasks=("step1",), features=("all+state",))
+    runner.run(cells, progress=False)
+    assert session_scores(prediction_table(runner, cells))["roc_auc"].mean() > 0.8  # the sequences carry nothing

@@ -20,6 +20,7 @@ minimum for its minimum, the spread for a movement (``_grad``).
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -61,6 +62,16 @@ def rebuilt_after(sequences: Sequences, delay: float) -> pd.DataFrame:
             columns[column] = (_STATISTICS[statistic(column)](samples, axis=1) if heard.any()
                                else np.full(len(samples), np.nan))
     return pd.DataFrame(columns)
+
+
+def heard_sequences(sequences: Sequences, delay: float) -> Sequences:
+    """The 4 Hz sequences as the robot has them ``delay`` seconds after the end: the
+    samples after that time missing (NaN; a sequence model's scaling fills them with its
+    training rows' median, which tells nothing of the utterance)."""
+    offsets = np.asarray(SEQUENCE_OFFSETS)
+    values = sequences.values.copy()
+    values[:, offsets > delay + 1e-9] = np.nan
+    return dataclasses.replace(sequences, values=values)
 
 
 def rebuild_agreement(utterances: pd.DataFrame, sequences: Sequences, delay: float = 2.0) -> pd.DataFrame:

@@ -43,6 +43,7 @@ from tqdm.auto import tqdm
 from topicutils.data.dataset import PAPER_VARIANT, load_utterances
 from topicutils.data.features import FEATURE_COLUMNS, SEQUENCE_OFFSETS, feature_set, sequence_signal
 from topicutils.data.sequences import load_sequences, sequence_column, wide_sequences
+from topicutils.data.state import STATE_COLUMNS
 from topicutils.experiments.backends import client_from_env, map_batches
 from topicutils.models.registry import CLASSIC_MODELS, MODELS, SEQUENCE_MODELS, STRONGER_MODELS, ModelSpec, model  # noqa: F401
 from topicutils.protocol.evaluate import UNSEEN, TwoStepDecision, ensemble_scores, score_members
@@ -230,7 +231,13 @@ class ExperimentRunner:
         wide = [c for c in columns if "@" in c]
         X = rows[[c for c in columns if "@" not in c] + ["participant"] + RULE_COLUMNS]
         if wide:
-            X = pd.concat([self.sequence_table().loc[rows["utterance_row"], wide].set_axis(rows.index), X], axis=1)
+            signal = {c: c.split("@")[0] for c in wide}
+            state = {c: rows[s].to_numpy() for c, s in signal.items() if s in STATE_COLUMNS}  # repeated per step
+            sampled = [c for c in wide if c not in state]
+            parts = [pd.DataFrame(state, index=rows.index)]
+            if sampled:
+                parts.insert(0, self.sequence_table().loc[rows["utterance_row"], sampled].set_axis(rows.index))
+            X = pd.concat([pd.concat(parts, axis=1)[wide], X], axis=1)
         return view, X, y.reindex(rows.index)
 
     def scaling(self, group: str, split: int, task_name: str, X: pd.DataFrame) -> dict:
@@ -367,6 +374,7 @@ class ExperimentRunner:
         if inputs == "aggregated":
             return aggregated
         signals = list(dict.fromkeys(s for s in map(sequence_signal, aggregated) if s is not None))
+        signals += [c for c in aggregated if c in STATE_COLUMNS]  # the discussion's state: the same at every step
         return [sequence_column(s, t) for t in range(len(SEQUENCE_OFFSETS)) for s in signals] + list(FEATURE_COLUMNS)
 
     def cell_columns(self, cell: Cell, task_name: str, inputs: str = "aggregated") -> list[str]:

@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topicutils.data.delays import at_delay
+from topicutils.data.delays import at_delay, heard_sequences
 from topicutils.data.features import feature_set
-from topicutils.data.sequences import load_sequences
+from topicutils.data.sequences import load_sequences, wide_sequences
 from topicutils.data.state import DECISION_DELAY, STATE_COLUMNS
 from topicutils.experiments.runner import Cell, ExperimentRunner
 from topicutils.models.baselines import SpeechPauseHeuristic
@@ -182,12 +182,15 @@ def findings(summary: pd.DataFrame, unfired: pd.DataFrame, against_88: pd.DataFr
 def delay_runner(variant: str = "public", delay: float = DECISION_DELAY, **settings) -> ExperimentRunner:
     """The session-wise runner on the utterances as the robot has them ``delay`` seconds
     after each end: the after features rebuilt from the 4 Hz samples heard by then
-    (:func:`topicutils.data.delays.at_delay`, at 2 s too) and the state at that delay."""
+    (:func:`topicutils.data.delays.at_delay`, at 2 s too), the state at that delay, and for
+    the sequence models the samples after it missing (:func:`~topicutils.data.delays.heard_sequences`)."""
     runner = session_runner(variant, delay=delay, **settings)
     sequences = load_sequences(runner.utterances, settings.get("data_dir"))
+    heard = heard_sequences(sequences, delay)
     return ExperimentRunner(at_delay(runner.utterances, sequences, delay), runner.splitter, quick=runner.quick,
                             n_select=runner.n_select, inner="session", keep_predictions=True, n_jobs=runner.n_jobs,
-                            data_dir=settings.get("data_dir"), client=runner.client)
+                            data_dir=settings.get("data_dir"), client=runner.client, grids=runner.grids,
+                            sequences=wide_sequences(heard.values, heard.signals, index=runner.utterances.index))
 
 
 def timelines(predictions: pd.DataFrame, utterances: pd.DataFrame, task_name: str = "step1") -> pd.DataFrame:
@@ -252,11 +255,13 @@ def caught_within(timeline: pd.DataFrame, budget: float) -> float:
     return caught_and_untimely(timeline, score >= threshold)["caught_share"]
 
 
-def delay_findings(curve: pd.DataFrame, budget: float) -> dict:
-    """The numbers a recap states of :func:`delay_curve` at its shortest and longest delay:
-    step 1's macro F1 (``f1_at_<d>s``), the topic ends caught at the most probable class
-    (``caught_at_<d>s``) and within the budget (``budget_caught_at_<d>s``)."""
-    rows = curve.set_index("delay")
+def delay_findings(curve: pd.DataFrame, budget: float, model: str) -> dict:
+    """The numbers a recap states of :func:`delay_curve` for one model at its shortest and
+    longest delay: step 1's macro F1 (``f1_at_<d>s``), the topic ends caught at the most
+    probable class (``caught_at_<d>s``) and within the budget (``budget_caught_at_<d>s``)."""
+    rows = curve[curve["model"] == model].set_index("delay")
+    if rows.empty:
+        raise ValueError(f"{model!r} is not a model of the delay curve ({sorted(set(curve['model']))})")
     return {f"{key}_at_{d:g}s": float(rows.loc[d, column]) for d in (rows.index.min(), rows.index.max())
             for key, column in (("f1", "f1_step1"), ("caught", "caught_share"),
                                 ("budget_caught", f"caught_at_{budget:.0%}"))}
