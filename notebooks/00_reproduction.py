@@ -24,7 +24,7 @@
 from topicutils.report import results
 from topicutils.report.parameters import check_namespace
 from topicutils.report.plots import plot_reproduction
-from topicutils.report.reproduction import (FULL_RECORD, SESSIONWISE_RECORD, by_table, compare, headline,
+from topicutils.report.reproduction import (FULL_RECORD, KNOWS_RECORD, SESSIONWISE_RECORD, by_table, compare, headline,
                                            headline_table, largest_differences, load_record, provenance,
                                            provenance_table, sessionwise_recap)
 from topicutils.utils.cache import module_fingerprints
@@ -35,6 +35,7 @@ SEED: int = 0  # unused here; every chapter takes the same three parameters
 N_JOBS: int = 2  # unused here
 RECORD: str = ""  # a run's record to read; "": the committed full run
 SESSIONWISE: str = ""  # a session-wise run's record (chapter 09); "": the committed one
+KNOWS: str = ""  # a run's record of chapter 12 (what the robot knows); "": the committed one, if any
 
 # %%
 check_namespace(globals())
@@ -69,12 +70,14 @@ summary.round(3)
 # holdout sets, our score for that same model, and our best; then our best model when
 # every session is held out in turn and scored on its natural mix of classes (chapter 09,
 # from the record of its own full run, `benchmarks/results/sessionwise-full.json`), with
-# its 95 % interval over sessions. The paper has no such column: its evaluation is the
-# first two rows.
+# its 95 % interval over sessions; and the same with the discussion's state beside the 88
+# features (chapter 12, from `benchmarks/results/knows-full.json` where one is committed).
+# The paper has no such rows: its evaluation is the first two.
 
 # %%
 sessionwise = load_record(SESSIONWISE or SESSIONWISE_RECORD) if SESSIONWISE or SESSIONWISE_RECORD.is_file() else None
-best = headline(comparison, sessionwise)
+knows = load_record(KNOWS or KNOWS_RECORD) if KNOWS or KNOWS_RECORD.is_file() else None
+best = headline(comparison, sessionwise, knows)
 headline_table(best)
 
 # %% [markdown]

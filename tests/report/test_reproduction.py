@@ -82,6 +82,13 @@ def test_the_headline_names_the_papers_best_ours_and_the_best_on_unseen_sessions
     assert table.loc["paper's test", ["paper_model", "ours_same_model", "our_best_model"]].tolist() == ["RF", 0.72, "DT"]
     assert table.loc["paper's holdout", "our_best"] == 0.70
     assert table.loc["unseen sessions", ["our_best_model", "our_best", "ci_low"]].tolist() == ["HGB", 0.71, 0.66]
+    knows = {"records": {"12_what_the_robot_knows": {"summary": [
+        dict(task="step1", model="SPB", mean=0.9, ci_low=0.8, ci_high=0.95),
+        dict(task="step1", model="RF-cw · all", mean=0.85, ci_low=0.8, ci_high=0.9),  # not with the state
+        dict(task="step1", model="RF-cw · all+state", mean=0.81, ci_low=0.77, ci_high=0.84),
+        dict(task="step1", model="LR · state", mean=0.78, ci_low=0.74, ci_high=0.82)]}}}
+    with_state = headline(cells, sessionwise, knows).set_index("evaluation").loc["unseen sessions, with the state"]
+    assert with_state[["our_best_model", "our_best", "ci_high"]].tolist() == ["RF-cw · all+state", 0.81, 0.84]
 
 
 def test_without_a_session_wise_record_the_front_page_says_so():

@@ -21,6 +21,8 @@ from topicutils.utils.paths import records_dir
 FULL_RECORD = records_dir() / "book-full.json"
 #: The committed record of the latest full run of the session-wise chapter.
 SESSIONWISE_RECORD = records_dir() / "sessionwise-full.json"
+#: The committed record of the latest full run of the chapter on what the robot knows (12).
+KNOWS_RECORD = records_dir() / "knows-full.json"
 #: For each of the paper's tables, the (chapter, recorded table) pairs that hold our scores.
 SOURCES = {
     "Table 1": [("03_models", "table1"), ("06_sequential", "table1")],
@@ -131,10 +133,21 @@ HEADLINE_TABLES = {"three_class": "Table 1", "step1": "Table 6", "step2": "Table
 BASELINES = ("SPB", "majority", "stratified")
 
 
-def headline(comparison: pd.DataFrame, sessionwise: dict | None = None) -> pd.DataFrame:
+def _best_unseen(summary: pd.DataFrame, task_name: str, evaluation: str, keep=lambda models: models) -> dict | None:
+    """The best model of a session-wise summary on a task, as a :func:`headline` row."""
+    models = keep(summary[(summary["task"] == task_name) & ~summary["model"].isin(BASELINES)])
+    if not len(models):
+        return None
+    best = models.loc[models["mean"].idxmax()]
+    return dict(task=task_name, evaluation=evaluation, our_best_model=best["model"], our_best=best["mean"],
+                ci_low=best["ci_low"], ci_high=best["ci_high"])
+
+
+def headline(comparison: pd.DataFrame, sessionwise: dict | None = None, knows: dict | None = None) -> pd.DataFrame:
     """Per task (all sessions, all features): the paper's best model on its test and
-    holdout sets with its score, ours for that model, and our best; and, from a
-    session-wise run's record, our best model on unseen sessions with its 95 % interval."""
+    holdout sets with its score, ours for that model, and our best; from a session-wise
+    run's record, our best model on unseen sessions with its 95 % interval; and from a run
+    of chapter 12 (``knows``), the best on unseen sessions with the discussion's state."""
     rows = []
     for task_name, table in HEADLINE_TABLES.items():
         part = comparison[(comparison["table"] == table) & (comparison["task"] == task_name)
@@ -148,13 +161,15 @@ def headline(comparison: pd.DataFrame, sessionwise: dict | None = None) -> pd.Da
             rows.append(dict(task=task_name, evaluation=f"paper's {set_name}", paper_model=paper["model"],
                              paper=paper["paper"], ours_same_model=paper["ours"], our_best_model=ours["model"],
                              our_best=ours["ours"]))
+        found = []
         if sessionwise is not None:
             summary = pd.DataFrame(sessionwise["records"]["09_generalization"]["summary"])
-            models = summary[(summary["task"] == task_name) & ~summary["model"].isin(BASELINES)]
-            if len(models):
-                best = models.loc[models["mean"].idxmax()]
-                rows.append(dict(task=task_name, evaluation="unseen sessions", our_best_model=best["model"],
-                                 our_best=best["mean"], ci_low=best["ci_low"], ci_high=best["ci_high"]))
+            found.append(_best_unseen(summary, task_name, "unseen sessions"))
+        if knows is not None:
+            summary = pd.DataFrame(knows["records"]["12_what_the_robot_knows"]["summary"])
+            found.append(_best_unseen(summary, task_name, "unseen sessions, with the state",
+                                      lambda models: models[models["model"].str.contains("state")]))
+        rows += [row for row in found if row is not None]
     return pd.DataFrame(rows)
 
 
