@@ -75,11 +75,12 @@ SEED: int = 0  # the bootstrap's seed
 N_JOBS: int = 2  # parallel jobs of the grid searches
 VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
 DELAY: float = 2.0  # the decision delay, seconds after the utterance's end (the paper's: 2)
-MODELS: str = "RF-cw HGB LR GRU"  # the models of the study (QUICK: RF-cw); the GRU reads the state at every step
+MODELS: str = "RF-cw LR GRU"  # the models of the study (QUICK: RF-cw); the GRU reads the state at every step
 RNN_HIDDEN: str = "16 32"  # the GRU's hidden sizes searched here, as in chapter 09
 RNN_BATCH: int = 32  # and its one batch size
 ABLATED: str = "RF-cw"  # the model of the ablations, of the SHAP values (a tree model) and of the moderator
-DELAYS: str = "0 0.5 1 1.5 2"  # the decision delays compared, seconds (QUICK: 0 and 2, step 1 only)
+ABLATION_TASKS: str = "step1"  # the ablations' tasks (each adds 26 searches per ablation; three_class is the other)
+DELAYS: str = "0 0.5 1 1.5 2"  # the decision delays compared on step 1, seconds (QUICK: 0 and 2)
 DELAY_MODELS: str = "RF-cw GRU"  # the models compared at each delay (QUICK: RF-cw); the GRU hears the samples so far
 BUDGET: float = 0.05  # the untimely changes allowed, as a share of the 'not appropriate' utterances
 AIM_STEP1: float = 0.80  # the macro F1 this study aims at on unseen sessions, step 1
@@ -168,8 +169,8 @@ both[both["model"].isin([best[(t, f)]["model"] for t in ("step1", "three_class")
 # %%
 sets = ablation_sets("all+state") if not QUICK else {"without silence": "all+state-state_silence",
                                                       "without Kinect": "all+state-kinect"}
-ablation = run_state_study(runner, [ABLATED], splits, tasks=("three_class", "step1"), feature_sets=sets.values(),
-                           rule=None)
+ablation = run_state_study(runner, [ABLATED], splits, tasks=tuple(ABLATION_TASKS.split()), rule=None,
+                           feature_sets=[f for f in sets.values() if f not in FEATURE_SETS.values()])  # not run again
 effects = ablation_effects(pd.concat([study.scores, ablation.scores]), labelled(ABLATED, "all+state"),
                            {what: labelled(ABLATED, f) for what, f in sets.items()}, random_state=SEED)
 plot_ablation(effects);
@@ -201,8 +202,7 @@ plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", 
 delays = (0.0, 2.0) if QUICK else tuple(float(d) for d in DELAYS.split())
 at_delays = ("RF-cw",) if QUICK else tuple(DELAY_MODELS.split())
 by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS, grids=light), at_delays, splits,
-                               tasks=("step1",) if QUICK else ("three_class", "step1"), feature_sets=("all+state",),
-                               rule=None)
+                               tasks=("step1",), feature_sets=("all+state",), rule=None)
             for d in delays}
 curve = delay_curve(by_delay, runner.utterances, budget=BUDGET, random_state=SEED)
 curve.round(3)

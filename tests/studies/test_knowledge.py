@@ -84,6 +84,7 @@ def test_ablations_take_one_thing_away_at_a_time():
         gone = full - set(feature_set(features))
         assert gone and gone <= full, name
     assert full - set(feature_set(sets["without silence"])) == {"state_silence"}
+    assert sets["without the state"] == "all"  # the study's own set, by its name
     assert labelled("SPB", "state") == "SPB" and labelled("RF", "state") == "RF · state"
 
 

@@ -63,11 +63,14 @@ def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
 
 def ablation_sets(base: str = "all+state") -> dict[str, str]:
     """Feature sets that take one thing from ``base`` at a time, by what they take: each
-    state feature, the whole state, the acoustic and the Kinect features."""
+    state feature, the whole state, the acoustic and the Kinect features (a set of
+    :data:`FEATURE_SETS` by its name there: ``all`` without the state)."""
     sets = {f"without {c.removeprefix('state_')}": f"{base}-{c}" for c in STATE_COLUMNS if c in feature_set(base)}
     sets |= {"without the state": f"{base}-state", "without acoustic": f"{base}-acoustic",
              "without Kinect": f"{base}-kinect"}
-    return {name: features for name, features in sets.items() if feature_set(features)}
+    named = {tuple(feature_set(f)): f for f in FEATURE_SETS.values()}  # a set the study runs keeps its name
+    return {name: named.get(tuple(feature_set(features)), features) for name, features in sets.items()
+            if feature_set(features)}
 
 
 def rule_fired(utterances: pd.DataFrame) -> pd.Series:
