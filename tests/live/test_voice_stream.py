@@ -1,0 +1,59 @@
+"""Voice activity live: the offline extraction's utterances, from chunks of any size."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from topicutils.extraction.synthetic import synthetic_session
+from topicutils.extraction.voice import FRAME, read_channels, utterances_from_audio
+from topicutils.live.voice import StreamingVoiceActivity
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("recording")
+    synthetic_session(folder, n_utterances=12, seed=3)
+    channels, rate = read_channels(sorted(folder.glob("*.wav")))
+    offline = utterances_from_audio(channels, rate)[["active", "start_0", "end_0"]]
+    return channels, rate, offline
+
+
+def _streamed(channels, rate, chunk: float) -> pd.DataFrame:
+    stream = StreamingVoiceActivity(len(channels), rate)
+    size = max(int(chunk * rate), 1)
+    found = []
+    for at in range(0, channels.shape[1], size):
+        for k, signal in enumerate(channels):
+            found += stream.feed(k, signal[at:at + size], at / rate)
+    found += stream.close()
+    return pd.DataFrame([dict(active=u.speaker, start_0=u.start, end_0=u.end, known=u.known) for u in found])
+
+
+@pytest.mark.parametrize("chunk", [0.01, 0.037, 0.25, 1.0])
+def test_every_chunk_size_finds_the_offline_utterances_within_a_frame(recording, chunk):
+    channels, rate, offline = recording
+    live = _streamed(channels, rate, chunk).sort_values(["end_0", "active"], ignore_index=True)
+    assert len(live) == len(offline) == 12 and (live["active"].to_numpy() == offline["active"].to_numpy()).all()
+    for column in ("start_0", "end_0"):
+        assert np.abs(live[column].to_numpy() - offline[column].to_numpy()).max() <= FRAME + 1e-9
+    waited = live["known"] - live["end_0"]  # an end is known once 750 ms of silence follow it
+    assert ((waited >= 0.75 - 1e-9) & (waited <= 0.75 + FRAME + 1e-9)).all()
+
+
+def test_chunks_of_one_channel_can_run_ahead_of_the_others(recording):
+    channels, rate, offline = recording
+    stream = StreamingVoiceActivity(len(channels), rate)
+    half = channels.shape[1] // 2
+    found = stream.feed(0, channels[0], 0.0)  # channel 0 all at once: nothing is decided before the others
+    assert found == []
+    for k in range(1, len(channels)):
+        found += stream.feed(k, channels[k][:half], 0.0) + stream.feed(k, channels[k][half:], half / rate)
+    found += stream.close()
+    assert len(found) == len(offline)
+
+
+def test_a_bad_channel_or_rate_is_refused():
+    with pytest.raises(ValueError, match="channel 3"):
+        StreamingVoiceActivity(2, 16000).feed(3, np.zeros(160))
+    with pytest.raises(ValueError, match="sample rate"):
+        StreamingVoiceActivity(2, 0)

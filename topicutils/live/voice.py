@@ -1,0 +1,124 @@
+"""Voice activity as the audio arrives: the offline extraction's rules, one frame at a time.
+
+:mod:`topicutils.extraction.voice` finds utterances in a finished recording: a 10 ms frame
+is voiced where its log energy exceeds the channel's noise floor by a margin, crosstalk
+goes to the loudest channel, and voiced runs closer than 750 ms are one utterance. A robot
+has the audio in chunks instead. :class:`StreamingVoiceActivity` takes each channel's
+chunks (any size, each with the time of its first sample), cuts them into the same frames,
+and decides a frame once every channel has it, with the same rules. What it cannot have
+live is the whole recording's noise floor (its 10th percentile of the log energy): it uses
+the 10th percentile of the channel's frames so far, over the last ``history`` seconds,
+refreshed every ``refresh`` seconds. An utterance is known to have ended once the
+silence after it reaches 750 ms; it is then emitted with its start and end times.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from topicutils.extraction.voice import ENERGY_FLOOR, FRAME, MIN_SILENCE
+
+
+@dataclass(frozen=True)
+class Utterance:
+    """An utterance found in the stream: its speaker (the channel) and times (seconds on
+    the audio's clock); ``known`` is when the stream knew it had ended."""
+
+    speaker: int
+    start: float
+    end: float
+    known: float
+
+
+class StreamingVoiceActivity:
+    """Utterances from audio chunks as they arrive (see the module's docstring):
+    :meth:`feed` one channel's samples at a time; each call returns the utterances that
+    the frames it completed have ended."""
+
+    def __init__(self, n_channels: int, rate: int, *, margin: float = 2.3, overlap: float = 0.7,
+                 min_silence: float = MIN_SILENCE, min_speech: float = 0.25, history: float = 300.0,
+                 refresh: float = 0.1, frame: float = FRAME):
+        if n_channels < 1 or rate <= 0:
+            raise ValueError(f"a stream needs at least one channel and a sample rate > 0, not {n_channels} and {rate}")
+        self.n_channels, self.rate, self.frame = n_channels, rate, frame
+        self.size = max(round(frame * rate), 1)
+        self.margin, self.overlap = margin, overlap
+        self.min_silence, self.min_speech = min_silence, min_speech
+        self._history = max(int(history / frame), 1)
+        self._refresh = max(round(refresh / frame), 1)
+        self._leftover = [np.zeros(0) for _ in range(n_channels)]
+        self._energies = [deque() for _ in range(n_channels)]  # per channel, the frames not yet decided
+        self._ring = np.full((n_channels, self._history), np.nan)  # the frames so far, for the floor
+        self._floor = np.full(n_channels, np.nan)
+        self._decided = 0  # frames decided so far, per channel alike
+        self._origin: float | None = None
+        self._runs: list[list[int] | None] = [None] * n_channels  # per channel: [first, last] voiced frame
+
+    def feed(self, channel: int, samples: np.ndarray, at: float | None = None) -> list[Utterance]:
+        """Take the next samples of one channel (``at``: the time of their first sample,
+        which must follow on from the previous chunk's); return the utterances now ended."""
+        if not 0 <= channel < self.n_channels:
+            raise ValueError(f"channel {channel} is not one of the stream's {self.n_channels}")
+        if self._origin is None:
+            self._origin = 0.0 if at is None else float(at)
+        samples = np.concatenate([self._leftover[channel], np.asarray(samples, dtype=float).ravel()])
+        whole = len(samples) // self.size
+        frames = samples[: whole * self.size].reshape(whole, self.size)
+        self._leftover[channel] = samples[whole * self.size:]
+        energy = np.log(np.maximum(np.mean(frames ** 2, axis=1), np.exp(ENERGY_FLOOR)))
+        self._energies[channel].extend(energy.tolist())
+        return self._decide()
+
+    def close(self) -> list[Utterance]:
+        """The stream has ended: the utterances still open end at their last voiced frame."""
+        ended = []
+        for speaker, run in enumerate(self._runs):
+            if run is not None:
+                ended += self._ended(speaker, run, known=self._decided - 1)
+                self._runs[speaker] = None
+        return sorted(ended, key=lambda u: (u.end, u.speaker))
+
+    def _decide(self) -> list[Utterance]:
+        """Decide every frame that all channels have, in order."""
+        ready = min(len(e) for e in self._energies)
+        ended = []
+        for _ in range(ready):
+            energy = np.array([e.popleft() for e in self._energies])
+            ended += self._frame(energy)
+        return ended
+
+    def _frame(self, energy: np.ndarray) -> list[Utterance]:
+        k = self._decided
+        self._ring[:, k % self._history] = energy
+        if k % self._refresh == 0 or k < self._refresh:
+            self._floor = np.nanpercentile(self._ring, 10, axis=1)
+        voiced = energy > self._floor + self.margin
+        loudest = np.where(voiced, energy, -np.inf).max()
+        voiced &= energy >= loudest - self.overlap
+        self._decided += 1
+        ended = []
+        for speaker in range(self.n_channels):
+            run = self._runs[speaker]
+            if voiced[speaker]:
+                if run is not None and (k - run[1] - 1) * self.frame < self.min_silence:
+                    run[1] = k
+                else:
+                    if run is not None:
+                        ended += self._ended(speaker, run, known=k)
+                    self._runs[speaker] = [k, k]
+            elif run is not None and (k - run[1]) * self.frame >= self.min_silence:
+                ended += self._ended(speaker, run, known=k)
+                self._runs[speaker] = None
+        return ended
+
+    def _ended(self, speaker: int, run: list[int], known: int) -> list[Utterance]:
+        """The run as an utterance, if it is long enough to count as one (``known``: the
+        frame that ended it)."""
+        start, stop = run[0], run[1] + 1
+        if (stop - start) * self.frame < self.min_speech:
+            return []
+        return [Utterance(speaker, self._origin + start * self.frame, self._origin + stop * self.frame,
+                          self._origin + (known + 1) * self.frame)]  # known once frame ``known`` is whole
