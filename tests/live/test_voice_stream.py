@@ -57,3 +57,29 @@ def test_a_bad_channel_or_rate_is_refused():
         StreamingVoiceActivity(2, 16000).feed(3, np.zeros(160))
     with pytest.raises(ValueError, match="sample rate"):
         StreamingVoiceActivity(2, 0)
+
+
+def test_the_acoustic_features_at_the_decision_are_the_offline_extractions(recording):
+    """openSMILE on the buffered audio from 2.5 s before the end to just past the decision
+    gives the descriptors, and so the features, of the whole channel."""
+    from topicutils.extraction import acoustics
+    from topicutils.live.acoustics import LOOKAHEAD, AudioBuffer, features_at
+
+    channels, rate, offline = recording
+    whole = [acoustics.descriptors(signal, rate) for signal in channels]
+    buffer = AudioBuffer(len(channels), rate, seconds=10.0)  # far less than the session: a ring
+    step = int(0.25 * rate)
+    pending, compared = list(offline.itertuples()), 0
+    for at in range(0, channels.shape[1], step):
+        for k, signal in enumerate(channels):
+            buffer.write(k, signal[at:at + step])
+        while pending and pending[0].end_0 + 2.0 + LOOKAHEAD <= (at + step) / rate:  # due, and its audio in
+            u = pending.pop(0)
+            live = features_at(buffer, int(u.active), u.end_0)
+            expected = acoustics.utterance_features(whole[int(u.active)], u.end_0)
+            assert list(live) == list(expected)
+            np.testing.assert_allclose(list(live.values()), list(expected.values()), atol=1e-9, equal_nan=True)
+            compared += 1
+    assert compared == len(offline)  # every decision, the last one too (the recording runs 3 s past it)
+    with pytest.raises(ValueError, match="not in the buffer"):
+        features_at(buffer, 0, 1.0)  # long gone from a 10 s buffer

@@ -45,19 +45,22 @@ def _smile():
                            feature_level=opensmile.FeatureLevel.LowLevelDescriptors)
 
 
-def descriptors(signal: np.ndarray, rate: int) -> pd.DataFrame:
+def descriptors(signal: np.ndarray, rate: int, start: float = 0.0) -> pd.DataFrame:
     """Frame-level descriptors of one channel, indexed by each frame's centre (seconds
-    from the start): the voice-quality descriptors, ``pitch`` (Hz; NaN where unvoiced)
-    and ``energy`` (the log energy of the 10 ms frame around that time)."""
+    from the recording's start; ``start``: the time of the signal's first sample, on the
+    10 ms grid): the voice-quality descriptors, ``pitch`` (Hz; NaN where unvoiced) and
+    ``energy`` (the log energy of the 10 ms frame around that time)."""
     lld = _smile().process_signal(np.asarray(signal, dtype=np.float32), rate)
-    starts = lld.index.get_level_values("start").total_seconds().to_numpy()
-    ends = lld.index.get_level_values("end").total_seconds().to_numpy()
+    shift = pd.Timedelta(round(start * 1e9), unit="ns")  # in whole nanoseconds: the times a whole channel's frames have
+    starts = (lld.index.get_level_values("start") + shift).total_seconds().to_numpy()
+    ends = (lld.index.get_level_values("end") + shift).total_seconds().to_numpy()
     table = lld[list(VOICE_QUALITY)].reset_index(drop=True).astype(float)
     semitones = lld[F0].to_numpy(dtype=float)
     table["pitch"] = np.where(semitones > 0, 27.5 * 2 ** (semitones / 12), np.nan)
     centre = (starts + ends) / 2
     energy = log_energy(signal, rate)
-    table["energy"] = energy[np.clip((centre / FRAME).astype(int), 0, len(energy) - 1)]
+    frame = (centre / FRAME).astype(int) - round(start / FRAME)  # as a whole channel's frames are counted
+    table["energy"] = energy[np.clip(frame, 0, len(energy) - 1)]
     return table.set_axis(pd.Index(centre, name="time"))
 
 

@@ -1,7 +1,9 @@
 """The robot, live: audio and body streams in, events out, as a discussion goes.
 
 - :mod:`~topicutils.live.voice` – voice activity and utterances from audio chunks as they
-  arrive, with the rules of the offline extraction (:mod:`topicutils.extraction.voice`).
+  arrive, with the rules of the offline extraction (:mod:`topicutils.extraction.voice`);
+- :mod:`~topicutils.live.acoustics` – an utterance's acoustic features at its decision, from
+  a bounded buffer of the recent audio: the offline extraction's, to the last bit.
 
 May import: :mod:`topicutils.robot`, :mod:`topicutils.extraction` and below.
 """
