@@ -15,7 +15,7 @@ def recording(tmp_path_factory):
     synthetic_session(folder, n_utterances=12, seed=3)
     channels, rate = read_channels(sorted(folder.glob("*.wav")))
     offline = utterances_from_audio(channels, rate)[["active", "start_0", "end_0"]]
-    return channels, rate, offline
+    return channels, rate, offline, folder
 
 
 def _streamed(channels, rate, chunk: float) -> pd.DataFrame:
@@ -31,7 +31,7 @@ def _streamed(channels, rate, chunk: float) -> pd.DataFrame:
 
 @pytest.mark.parametrize("chunk", [0.01, 0.037, 0.25, 1.0])
 def test_every_chunk_size_finds_the_offline_utterances_within_a_frame(recording, chunk):
-    channels, rate, offline = recording
+    channels, rate, offline, _ = recording
     live = _streamed(channels, rate, chunk).sort_values(["end_0", "active"], ignore_index=True)
     assert len(live) == len(offline) == 12 and (live["active"].to_numpy() == offline["active"].to_numpy()).all()
     for column in ("start_0", "end_0"):
@@ -41,7 +41,7 @@ def test_every_chunk_size_finds_the_offline_utterances_within_a_frame(recording,
 
 
 def test_chunks_of_one_channel_can_run_ahead_of_the_others(recording):
-    channels, rate, offline = recording
+    channels, rate, offline, _ = recording
     stream = StreamingVoiceActivity(len(channels), rate)
     half = channels.shape[1] // 2
     found = stream.feed(0, channels[0], 0.0)  # channel 0 all at once: nothing is decided before the others
@@ -65,7 +65,7 @@ def test_the_acoustic_features_at_the_decision_are_the_offline_extractions(recor
     from topicutils.extraction import acoustics
     from topicutils.live.acoustics import LOOKAHEAD, AudioBuffer, features_at
 
-    channels, rate, offline = recording
+    channels, rate, offline, _ = recording
     whole = [acoustics.descriptors(signal, rate) for signal in channels]
     buffer = AudioBuffer(len(channels), rate, seconds=10.0)  # far less than the session: a ring
     step = int(0.25 * rate)
@@ -83,3 +83,30 @@ def test_the_acoustic_features_at_the_decision_are_the_offline_extractions(recor
     assert compared == len(offline)  # every decision, the last one too (the recording runs 3 s past it)
     with pytest.raises(ValueError, match="not in the buffer"):
         features_at(buffer, 0, 1.0)  # long gone from a 10 s buffer
+
+
+def test_the_body_features_at_the_decision_are_the_offline_extractions(recording):
+    from topicutils.extraction import body
+    from topicutils.extraction.extract import _speaker_at
+    from topicutils.live.body import BodyBuffer, features_at, speaker_at
+
+    channels, rate, offline, folder = recording
+    joints = body.read_body_tracking(folder / "body.json")
+    ids = body.match_bodies(joints, len(channels))
+    whole = body.participant_signals(joints, ids, _speaker_at(offline))
+    buffer = BodyBuffer(seconds=10.0)
+    pending, compared = list(offline.itertuples()), 0
+    for start in np.arange(0, joints["time"].max() + 0.5, 0.5):  # frames in half-second packets
+        packet = joints[(joints["time"] >= start) & (joints["time"] < start + 0.5)]
+        buffer.write(packet.iloc[::-1])  # out of order within a packet: the buffer keeps them by time
+        now = start + 0.5
+        while pending and pending[0].end_0 + 2.0 <= now - 1 / 30:
+            u = pending.pop(0)
+            known = [(r.active, r.start_0, r.end_0) for r in offline.itertuples() if r.start_0 <= u.end_0 + 2.0]
+            live = features_at(buffer, ids, speaker_at(known, u.end_0 + 2.0), int(u.active), u.end_0)
+            expected = body.utterance_features(whole, int(u.active), u.end_0)
+            np.testing.assert_allclose(list(live.values()), list(expected.values()), atol=1e-9, equal_nan=True)
+            compared += 1
+    assert compared >= len(offline) - 1
+    with pytest.raises(ValueError, match="no longer in the buffer"):
+        buffer.read(0.0, 1.0)  # long gone from a 10 s buffer

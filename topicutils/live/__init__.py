@@ -3,7 +3,8 @@
 - :mod:`~topicutils.live.voice` – voice activity and utterances from audio chunks as they
   arrive, with the rules of the offline extraction (:mod:`topicutils.extraction.voice`);
 - :mod:`~topicutils.live.acoustics` – an utterance's acoustic features at its decision, from
-  a bounded buffer of the recent audio: the offline extraction's, to the last bit.
+  a bounded buffer of the recent audio: the offline extraction's, to the last bit;
+- :mod:`~topicutils.live.body` – its body features, from a bounded buffer of body frames.
 
 May import: :mod:`topicutils.robot`, :mod:`topicutils.extraction` and below.
 """

@@ -1,0 +1,72 @@
+"""The body features of an utterance as the robot has them at its decision, from a bounded
+buffer of the recent body-tracking frames.
+
+Offline (:mod:`topicutils.extraction.body`), the per-frame signals (the chest and hands
+relative to the pelvis and chest, and where each head looks) are computed over the whole
+export, then averaged over the 2 s before and after an utterance's end. Where a head looks
+depends on who speaks at that frame, which the offline extraction reads from every
+utterance of the recording. Live, :class:`BodyBuffer` keeps the last ``seconds`` of frames
+and :func:`features_at` computes the same signals on the frames from ``lead`` before the
+window to the decision time, with who spoke at each frame as the stream knows it then (the
+utterances that have ended, and those still going on).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topicutils.extraction import body
+
+#: How far before the features' window the signals begin (a head's nearest frame of another's).
+LEAD = 0.5
+
+
+class BodyBuffer:
+    """The last ``seconds`` of body-tracking frames: rows of
+    :func:`topicutils.extraction.body.joints_from_export` (``time``, ``body_id``, the joints)."""
+
+    def __init__(self, seconds: float = 30.0):
+        self.seconds = seconds
+        self._parts: list[pd.DataFrame] = []
+        self.latest = -np.inf  # the newest frame's time
+
+    def write(self, frames: pd.DataFrame) -> None:
+        """Add frames (any order within them; the buffer keeps them by time)."""
+        if len(frames):
+            self._parts.append(frames)
+            self.latest = max(self.latest, float(frames["time"].max()))
+            kept = pd.concat(self._parts, ignore_index=True)
+            self._parts = [kept[kept["time"] > self.latest - self.seconds]]
+
+    def read(self, start: float, stop: float) -> pd.DataFrame:
+        """The frames from ``start`` to ``stop`` (seconds), by time; an error if the buffer
+        no longer reaches back to ``start``."""
+        if self.latest - self.seconds > start:
+            raise ValueError(f"the body frames from {start:.2f} s are no longer in the buffer (it keeps "
+                             f"{self.seconds:g} s back from {self.latest:.2f} s): the decision comes too late")
+        frames = pd.concat(self._parts, ignore_index=True) if self._parts else pd.DataFrame(columns=["time"])
+        return frames[(frames["time"] >= start) & (frames["time"] <= stop)].sort_values("time", kind="mergesort")
+
+
+def speaker_at(utterances, now: float):
+    """``speaker_of(times)`` as the stream knows it at ``now``: the speaker of the
+    utterance in progress at each time, from ``(speaker, start, end)`` triples (an
+    utterance still going on ends at ``now``); −1 where nobody speaks."""
+    spans = np.array([(s, a, min(b, now)) for s, a, b in utterances], dtype=float).reshape(-1, 3)
+
+    def speaker_of(times):
+        times = np.asarray(times, dtype=float)[:, None]
+        inside = (times >= spans[None, :, 1]) & (times <= spans[None, :, 2])
+        return np.where(inside.any(axis=1), spans[np.argmax(inside, axis=1), 0].astype(int), -1)
+
+    return speaker_of
+
+
+def features_at(buffer: BodyBuffer, body_ids: dict[int, int], speaker_of, speaker: int, end: float,
+                delay: float = 2.0, window: float = 2.0, lead: float = LEAD, robot=(0.0, 0.0, 0.3)) -> dict[str, float]:
+    """The dataset's 72 Kinect columns of an utterance of ``speaker`` ending at ``end``, at
+    its decision ``delay`` seconds later (the after window as far as ``delay``)."""
+    frames = buffer.read(end - window - lead, end + delay)
+    signals = body.participant_signals(frames, body_ids, speaker_of, robot)
+    return body.utterance_features(signals, speaker, end, window)
