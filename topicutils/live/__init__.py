@@ -4,7 +4,9 @@
   arrive, with the rules of the offline extraction (:mod:`topicutils.extraction.voice`);
 - :mod:`~topicutils.live.acoustics` – an utterance's acoustic features at its decision, from
   a bounded buffer of the recent audio: the offline extraction's, to the last bit;
-- :mod:`~topicutils.live.body` – its body features, from a bounded buffer of body frames.
+- :mod:`~topicutils.live.body` – its body features, from a bounded buffer of body frames;
+- :mod:`~topicutils.live.stream` – :class:`~topicutils.live.stream.LiveModerator`: the streams
+  into a moderator, events out (utterances, decisions, errors).
 
 May import: :mod:`topicutils.robot`, :mod:`topicutils.extraction` and below.
 """

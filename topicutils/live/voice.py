@@ -72,6 +72,17 @@ class StreamingVoiceActivity:
         self._energies[channel].extend(energy.tolist())
         return self._decide()
 
+    @property
+    def time(self) -> float:
+        """How far the stream has been decided: the end of its last frame (seconds)."""
+        return (self._origin or 0.0) + self._decided * self.frame
+
+    def in_progress(self) -> list[tuple[int, float]]:
+        """The utterances going on now, as ``(speaker, start)``: runs of voiced frames long
+        enough to count as an utterance that have not ended."""
+        return [(speaker, (self._origin or 0.0) + run[0] * self.frame) for speaker, run in enumerate(self._runs)
+                if run is not None and (run[1] + 1 - run[0]) * self.frame >= self.min_speech]
+
     def close(self) -> list[Utterance]:
         """The stream has ended: the utterances still open end at their last voiced frame."""
         ended = []

@@ -1,21 +1,11 @@
-"""Voice activity live: the offline extraction's utterances, from chunks of any size."""
+"""What the robot hears live: the offline extraction's utterances and features, from streams in chunks."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from topicutils.extraction.synthetic import synthetic_session
-from topicutils.extraction.voice import FRAME, read_channels, utterances_from_audio
+from topicutils.extraction.voice import FRAME
 from topicutils.live.voice import StreamingVoiceActivity
-
-
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("recording")
-    synthetic_session(folder, n_utterances=12, seed=3)
-    channels, rate = read_channels(sorted(folder.glob("*.wav")))
-    offline = utterances_from_audio(channels, rate)[["active", "start_0", "end_0"]]
-    return channels, rate, offline, folder
 
 
 def _streamed(channels, rate, chunk: float) -> pd.DataFrame:
@@ -90,7 +80,7 @@ def test_the_body_features_at_the_decision_are_the_offline_extractions(recording
     from topicutils.extraction.extract import _speaker_at
     from topicutils.live.body import BodyBuffer, features_at, speaker_at
 
-    channels, rate, offline, folder = recording
+    channels, _, offline, folder = recording
     joints = body.read_body_tracking(folder / "body.json")
     ids = body.match_bodies(joints, len(channels))
     whole = body.participant_signals(joints, ids, _speaker_at(offline))

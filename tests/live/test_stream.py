@@ -1,0 +1,59 @@
+"""A discussion streamed into a moderator: the decisions of the offline replay, as events."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from topicutils.data.dataset import PAPER_VARIANT, load_utterances
+from topicutils.extraction import body
+from topicutils.extraction.extract import extract_folder
+from topicutils.live.stream import LiveModerator
+from topicutils.robot.moderator import train_moderator
+from topicutils.robot.replay import replay
+
+
+@pytest.fixture(scope="module")
+def moderator(real_data):
+    return train_moderator(load_utterances(real_data, **PAPER_VARIANT), model="LR", quick=True, n_jobs=1)
+
+
+def _stream(live: LiveModerator, channels, rate, joints, chunk: float = 0.25) -> list:
+    size, events = int(chunk * rate), []
+    for at in range(0, channels.shape[1], size):
+        t = at / rate
+        events += live.body(joints[(joints["time"] >= t) & (joints["time"] < t + chunk)])
+        for k, signal in enumerate(channels):
+            events += live.audio(k, signal[at:at + size], t)
+    return events + live.close()
+
+
+def test_a_streamed_session_gets_the_offline_replays_decisions(recording, moderator, tmp_path):
+    channels, rate, _, folder = recording
+    extract_folder(folder, tmp_path / "data", "synthetic")
+    session = load_utterances(tmp_path / "data", include_unlabelled=True)
+    offline = replay(moderator, session)
+    joints = body.read_body_tracking(folder / "body.json")
+    participants = [f"synthetic/{k}" for k in range(len(channels))]
+    live = LiveModerator(moderator, participants, rate, body.match_bodies(joints, len(channels)))
+    events = _stream(live, channels, rate, joints)
+    decisions = [e for e in events if e.kind == "decision"]
+    kinds = pd.Series([e.kind for e in events]).value_counts()
+    assert kinds["utterance_ended"] == kinds["utterance_started"] == len(session)
+    assert len(decisions) == len(offline)  # the recording runs 3 s past its last utterance
+    said = pd.DataFrame([dict(decision=e.data["decision"], rule=e.data["rule"],
+                              p_change=1 - e.data["probabilities"]["not appropriate"]) for e in decisions])
+    pd.testing.assert_series_equal(said["decision"], offline["decision"].iloc[:len(said)], check_names=False)
+    np.testing.assert_allclose(said["p_change"], offline["p_change"].iloc[:len(said)], atol=1e-9)
+    assert said["rule"].tolist() == offline["rule"].tolist()  # the silence so far, capped, decides the rule alike
+    assert all(e.made >= e.due for e in decisions)  # never before its time
+
+
+def test_without_body_frames_no_decision_is_invented(recording, moderator):
+    channels, rate, _, folder = recording
+    joints = body.read_body_tracking(folder / "body.json")
+    live = LiveModerator(moderator, [f"p{k}" for k in range(len(channels))], rate,
+                         body.match_bodies(joints, len(channels)))
+    events = _stream(live, channels, rate, joints[joints["time"] < 10.0])  # the camera stops after 10 s
+    errors = [e for e in events if e.kind == "error"]
+    assert errors and all("no body frames" in e.data["error"] for e in errors)
+    assert all(e.due < 10.0 + 1 for e in events if e.kind == "decision")
