@@ -7,9 +7,12 @@ with JSON lines, as a robot's process (a ROS node, say) would.
     python -m topicutils decide --model moderator.skops --participants p1 p2 < utterances.jsonl
     python -m topicutils extract recordings/lab-01 --out lab-data
     python -m topicutils replay lab-01 --data lab-data --model moderator.skops
+    python -m topicutils live --model moderator.skops --source recordings/lab-01 --realtime
 
 ``extract`` turns a folder of recordings (a WAV per participant, a Kinect body-tracking
-export: :mod:`topicutils.extraction.extract`) into one session of the dataset's schema.
+export: :mod:`topicutils.extraction.extract`) into one session of the dataset's schema;
+``live`` plays such a folder to the moderator as a live stream
+(:class:`topicutils.live.stream.LiveModerator`) and prints its events as JSON lines.
 
 ``decide`` reads one JSON object per line: an utterance (its features, ``participant``,
 ``amount_speech``, ``duration_pause``: the silence so far; for a moderator of the discussion's
@@ -113,6 +116,19 @@ def _extract(args) -> int:
     return 0
 
 
+def _live(args) -> int:
+    from topicutils.live.stream import stream_folder
+    from topicutils.robot.moderator import Moderator
+
+    moderator = Moderator.load(args.model)  # a moderator of the aggregated features
+    for event in stream_folder(args.source, moderator, args.chunk, args.realtime):
+        message = event.as_dict()
+        if not args.features:
+            message.pop("features", None)
+        print(json.dumps({k: _clean(v) for k, v in message.items()}, default=float), flush=True)
+    return 0
+
+
 def _clean(value):
     return None if isinstance(value, float) and not math.isfinite(value) else value
 
@@ -182,13 +198,20 @@ def main(argv: list[str] | None = None) -> int:
     decide = commands.add_parser("decide", help="JSON lines of utterances on stdin, one decision per line on stdout")
     decide.add_argument("--model", required=True)
     decide.add_argument("--participants", nargs="*", help="start a discussion among these ids")
+    live = commands.add_parser("live", help="a recording folder played as a live stream: events as JSON lines")
+    live.add_argument("--model", required=True, help="a moderator of the aggregated features (.skops)")
+    live.add_argument("--source", required=True, help="a recording folder, as extract reads it")
+    live.add_argument("--chunk", type=float, default=0.1, help="seconds of audio per chunk (0.01 to 1)")
+    live.add_argument("--realtime", action="store_true", help="at the recording's pace (default: as fast as it goes)")
+    live.add_argument("--features", action="store_true", help="also print each decision's features")
     extract = commands.add_parser("extract", help="a folder of recordings into one session of the dataset's schema")
     extract.add_argument("folder", help="<participant>.wav files (or audio.wav), body.json, optional session.json")
     extract.add_argument("--out", required=True, help="the dataset folder to write the session into")
     extract.add_argument("--session", help="the session's name (default: the folder's)")
     args = parser.parse_args(argv)
     try:
-        return {"train": _train, "replay": _replay, "decide": _decide, "extract": _extract}[args.command](args)
+        return {"train": _train, "replay": _replay, "decide": _decide, "extract": _extract,
+                "live": _live}[args.command](args)
     except Exception as error:
         if not isinstance(error, _user_errors()):
             raise

@@ -57,3 +57,21 @@ def test_without_body_frames_no_decision_is_invented(recording, moderator):
     errors = [e for e in events if e.kind == "error"]
     assert errors and all("no body frames" in e.data["error"] for e in errors)
     assert all(e.due < 10.0 + 1 for e in events if e.kind == "decision")
+
+
+def test_the_live_command_prints_the_events_of_a_recording_as_json_lines(recording, moderator, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    _, _, offline, folder = recording
+    saved = moderator.save(tmp_path / "m.skops")
+    done = subprocess.run([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source", str(folder),
+                           "--chunk", "0.5"], capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    events = [json.loads(line) for line in done.stdout.splitlines()]
+    decisions = [e for e in events if e["event"] == "decision"]
+    assert len(decisions) == len(offline) and all("features" not in e and e["made"] >= e["due"] for e in decisions)
+    bad = subprocess.run([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source",
+                          str(tmp_path)], capture_output=True, text=True, timeout=120, check=False)
+    assert bad.returncode == 2 and "needs its .wav files" in bad.stderr

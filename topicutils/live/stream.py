@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from topicutils.extraction import body
 from topicutils.live import acoustics as live_acoustics
 from topicutils.live import body as live_body
 from topicutils.live.voice import StreamingVoiceActivity, Utterance
@@ -169,3 +170,36 @@ class LiveModerator:
         decision = self.moderator.decide(row)
         return Event("decision", due, self.now, {"speaker": utterance.speaker, "start": utterance.start,
                                                  "end": utterance.end, **decision.as_dict(), "features": row})
+
+
+def stream_folder(folder, moderator: Moderator, chunk: float = 0.1, realtime: bool = False):
+    """A recording folder (as :func:`topicutils.extraction.extract.extract_folder` reads it)
+    played to a :class:`LiveModerator` as a live stream, in chunks of ``chunk`` seconds: as
+    fast as it goes, or at the recording's pace (``realtime``). Yields the events."""
+    import json
+    import time
+    from pathlib import Path
+
+    from topicutils.extraction.voice import RecordingError, read_channels
+
+    folder = Path(folder)
+    waves = [folder / "audio.wav"] if (folder / "audio.wav").is_file() else sorted(folder.glob("*.wav"))
+    if not waves or not (folder / "body.json").is_file():
+        raise RecordingError(f"{folder}: a live source needs its .wav files and body.json (see `extract`)")
+    if not 0.01 <= chunk <= 1.0:
+        raise RecordingError(f"a chunk of {chunk} s: give one from 0.01 to 1 s")
+    meta = json.loads((folder / "session.json").read_text()) if (folder / "session.json").is_file() else {}
+    channels, rate = read_channels(waves)
+    joints = body.read_body_tracking(folder / "body.json")
+    ids = meta.get("body_ids") or body.match_bodies(joints, len(channels))
+    live = LiveModerator(moderator, [f"{folder.name}/{k}" for k in range(len(channels))], rate, ids,
+                         robot=tuple(meta.get("robot", (0.0, 0.0, 0.3))))
+    size, began = max(int(chunk * rate), 1), time.monotonic()
+    for at in range(0, channels.shape[1], size):
+        t = at / rate
+        if realtime:
+            time.sleep(max(0.0, began + t - time.monotonic()))
+        yield from live.body(joints[(joints["time"] >= t) & (joints["time"] < t + chunk)])
+        for k, signal in enumerate(channels):
+            yield from live.audio(k, signal[at:at + size], t)
+    yield from live.close()
