@@ -117,15 +117,28 @@ def _extract(args) -> int:
 
 
 def _live(args) -> int:
+    from contextlib import nullcontext
+
+    from topicutils.live.serve import EventServer
     from topicutils.live.stream import stream_folder
-    from topicutils.robot.moderator import Moderator
+    from topicutils.robot.moderator import Moderator, ModeratorError
 
     moderator = Moderator.load(args.model)  # a moderator of the aggregated features
-    for event in stream_folder(args.source, moderator, args.chunk, args.realtime):
-        message = event.as_dict()
-        if not args.features:
-            message.pop("features", None)
-        print(json.dumps({k: _clean(v) for k, v in message.items()}, default=float), flush=True)
+    if args.serve:
+        host, _, port = args.serve.rpartition(":")
+        if not port.isdigit():
+            raise ModeratorError(f"--serve takes HOST:PORT (e.g. 127.0.0.1:8765), not {args.serve!r}")
+    with EventServer(host or "127.0.0.1", int(port)) if args.serve else nullcontext() as server:
+        if server is not None:
+            print(json.dumps({"event": "serving", "address": list(server.address)}), flush=True)
+        for event in stream_folder(args.source, moderator, args.chunk, args.realtime):
+            message = event.as_dict()
+            if not args.features:
+                message.pop("features", None)
+            message = {k: _clean(v) for k, v in message.items()}
+            print(json.dumps(message, default=float), flush=True)
+            if server is not None:
+                server.send(message)
     return 0
 
 
@@ -204,6 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     live.add_argument("--chunk", type=float, default=0.1, help="seconds of audio per chunk (0.01 to 1)")
     live.add_argument("--realtime", action="store_true", help="at the recording's pace (default: as fast as it goes)")
     live.add_argument("--features", action="store_true", help="also print each decision's features")
+    live.add_argument("--serve", metavar="HOST:PORT", help="also serve the events as JSON lines over TCP to every client")
     extract = commands.add_parser("extract", help="a folder of recordings into one session of the dataset's schema")
     extract.add_argument("folder", help="<participant>.wav files (or audio.wav), body.json, optional session.json")
     extract.add_argument("--out", required=True, help="the dataset folder to write the session into")

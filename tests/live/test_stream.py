@@ -53,25 +53,38 @@ def test_without_body_frames_no_decision_is_invented(recording, moderator):
     joints = body.read_body_tracking(folder / "body.json")
     live = LiveModerator(moderator, [f"p{k}" for k in range(len(channels))], rate,
                          body.match_bodies(joints, len(channels)))
-    events = _stream(live, channels, rate, joints[joints["time"] < 10.0])  # the camera stops after 10 s
+    heard = channels[:, : int(16 * rate)]  # 16 s of the session, the camera stopping after 10 s
+    events = _stream(live, heard, rate, joints[joints["time"] < 10.0])
     errors = [e for e in events if e.kind == "error"]
     assert errors and all("no body frames" in e.data["error"] for e in errors)
     assert all(e.due < 10.0 + 1 for e in events if e.kind == "decision")
 
 
-def test_the_live_command_prints_the_events_of_a_recording_as_json_lines(recording, moderator, tmp_path):
+def test_the_live_command_prints_its_events_and_serves_them_over_tcp(recording, moderator, tmp_path):
     import json
+    import socket
     import subprocess
     import sys
 
     _, _, offline, folder = recording
     saved = moderator.save(tmp_path / "m.skops")
-    done = subprocess.run([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source", str(folder),
-                           "--chunk", "0.5"], capture_output=True, text=True, timeout=300, check=False)
-    assert done.returncode == 0, done.stderr
-    events = [json.loads(line) for line in done.stdout.splitlines()]
-    decisions = [e for e in events if e["event"] == "decision"]
+    with socket.socket() as probe:  # a free port
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    process = subprocess.Popen([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source",
+                                str(folder), "--chunk", "0.5", "--serve", f"127.0.0.1:{port}"],
+                               stdout=subprocess.PIPE, text=True)
+    try:
+        assert json.loads(process.stdout.readline())["event"] == "serving"
+        with socket.create_connection(("127.0.0.1", port), timeout=60) as client, client.makefile() as lines:
+            served = [json.loads(line) for line in lines]  # until the stream ends and the server closes
+        printed = [json.loads(line) for line in process.stdout]
+    finally:
+        process.wait(timeout=120)
+    assert process.returncode == 0
+    decisions = [e for e in printed if e["event"] == "decision"]
     assert len(decisions) == len(offline) and all("features" not in e and e["made"] >= e["due"] for e in decisions)
+    assert served == printed[-len(served):] and sum(e["event"] == "decision" for e in served) >= len(offline) - 2
     bad = subprocess.run([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source",
                           str(tmp_path)], capture_output=True, text=True, timeout=120, check=False)
     assert bad.returncode == 2 and "needs its .wav files" in bad.stderr

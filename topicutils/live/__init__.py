@@ -6,7 +6,8 @@
   a bounded buffer of the recent audio: the offline extraction's, to the last bit;
 - :mod:`~topicutils.live.body` – its body features, from a bounded buffer of body frames;
 - :mod:`~topicutils.live.stream` – :class:`~topicutils.live.stream.LiveModerator`: the streams
-  into a moderator, events out (utterances, decisions, errors).
+  into a moderator, events out (utterances, decisions, errors);
+- :mod:`~topicutils.live.serve` – the events as JSON lines over TCP, to every client connected.
 
 May import: :mod:`topicutils.robot`, :mod:`topicutils.extraction` and below.
 """

@@ -1,0 +1,72 @@
+"""The events of a live stream, served to the clients that connect: one JSON object per
+line over TCP, to every client at once (a robot's planner, a logger, a dashboard).
+
+:class:`EventServer` listens on ``host:port`` in a thread of its own; :meth:`EventServer.send`
+writes a line to every client connected at that moment, and drops a client that has gone
+(the stream never waits for one). A client that connects later gets the events from then on.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import socketserver
+import threading
+
+
+class _Handler(socketserver.BaseRequestHandler):
+    def handle(self):
+        self.server.clients.add(self.request)
+        try:
+            while self.request.recv(1024):  # the stream goes one way: wait for the client to close
+                pass
+        except OSError:
+            pass
+        finally:
+            self.server.clients.discard(self.request)
+
+
+class _Server(socketserver.ThreadingTCPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, address):
+        super().__init__(address, _Handler)
+        self.clients: set[socket.socket] = set()
+
+
+class EventServer:
+    """A TCP server of JSON lines on ``host:port`` (port 0: any free port; :attr:`address`
+    says which); use it as a context manager, or :meth:`close` it."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        self._server = _Server((host, port))
+        self.address = self._server.server_address
+        self._thread = threading.Thread(target=self._server.serve_forever, daemon=True)
+        self._thread.start()
+
+    @property
+    def clients(self) -> int:
+        """How many clients are connected."""
+        return len(self._server.clients)
+
+    def send(self, message: dict) -> None:
+        """Write one event, as a JSON line, to every connected client."""
+        line = (json.dumps(message, default=float) + "\n").encode()
+        for client in list(self._server.clients):
+            try:
+                client.sendall(line)
+            except OSError:
+                self._server.clients.discard(client)
+
+    def close(self) -> None:
+        for client in list(self._server.clients):
+            client.close()
+        self._server.shutdown()
+        self._server.server_close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
