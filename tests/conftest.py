@@ -111,3 +111,17 @@ def require_compiled() -> None:
     if os.environ.get(fused_recurrent.FUSED_ENV) == "0":
         pytest.skip(f"{fused_recurrent.FUSED_ENV}=0 turns the compiled library off")
     assert fused_recurrent.available(), "the compiled library did not build (see the warning)"
+
+
+@pytest.fixture(scope="session")
+def recording(tmp_path_factory):
+    """A synthetic session's folder, its channels, rate and the offline extraction's
+    utterances: what the live tests stream as a robot would hear it."""
+    from topicutils.extraction.synthetic import synthetic_session
+    from topicutils.extraction.voice import read_channels, utterances_from_audio
+
+    folder = tmp_path_factory.mktemp("recording")
+    synthetic_session(folder, n_utterances=12, seed=3)
+    channels, rate = read_channels(sorted(folder.glob("*.wav")))
+    offline = utterances_from_audio(channels, rate)[["active", "start_0", "end_0"]]
+    return channels, rate, offline, folder
