@@ -38,7 +38,7 @@ from topicutils.studies.sessionwise import paired_comparison, summarise
 QUICK: bool = False  # the quick grid and six sessions replayed, for CI
 SEED: int = 0  # seed of the models and their balancing
 N_JOBS: int = 2  # parallel jobs of the grid searches
-MODEL: str = "RF-cw"  # the decision model: DT, RF, SVM, HGB, LR or RF-cw (the best on unseen sessions, chapter 09)
+MODEL: str = "RF-cw"  # the decision model: DT, RF, SVM, HGB, LR or RF-cw (class weights: no resampling to tune)
 COST_UNTIMELY: float = 0.0  # > 0: choose step 1's threshold, an untimely change costing this many missed ones
 TASK: str = "step1"  # "step1": change or not; "three_class" also says how urgent
 SHOWN_SESSION: str = "2022-06-29_08-18-34"  # the session replayed in detail

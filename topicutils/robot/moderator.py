@@ -50,9 +50,8 @@ from topicutils.tuning.selection import forward_selection
 #: The default decision model: the best model on unseen sessions (step 1's mean macro F1
 #: over held-out sessions) that a moderator trains from the aggregated features, in the
 #: committed record of chapter 09's full run (``benchmarks/results/sessionwise-full.json``;
-#: a test keeps the two in step). The random forest with class weights instead of the
-#: paper's resampling.
-DEFAULT_MODEL = "RF-cw"
+#: a test keeps the two in step): the paper's random forest, with its selective resampling.
+DEFAULT_MODEL = "RF"
 #: Version of the saved file's layout; a file of another version is refused (2: the
 #: discussion's state, its decision delay and the features left unscaled).
 FORMAT = 2
