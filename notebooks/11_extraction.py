@@ -43,6 +43,7 @@ QUICK: bool = False  # a shorter session and the moderator's quick grid, for CI
 SEED: int = 0  # seed of the synthetic session and of the moderator
 N_JOBS: int = 2  # parallel jobs of the moderator's grid search
 N_UTTERANCES: int = 40  # utterances of the synthetic session (QUICK: 10)
+MODEL: str = "RF-cw"  # the moderator that replays the extracted session (class weights: no resampling to tune)
 
 # %%
 check_namespace(globals())
@@ -111,7 +112,7 @@ plot_feature_ranges(published, extracted, columns);
 # this is a test of the path, not of the model.
 
 # %%
-robot = train_moderator(load_utterances(**PAPER_VARIANT), quick=QUICK, random_state=SEED, n_jobs=N_JOBS)
+robot = train_moderator(load_utterances(**PAPER_VARIANT), model=MODEL, quick=QUICK, random_state=SEED, n_jobs=N_JOBS)
 timeline = replay(robot, extracted)
 plot_replay(timeline, "the synthetic session, extracted and decided online");
 

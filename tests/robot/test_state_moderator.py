@@ -28,7 +28,7 @@ def utterances(real_data):
 @pytest.fixture(scope="module")
 def knows(utterances):
     sessions = sorted(set(utterances["session"]) - {HELD_OUT})
-    return train_moderator(utterances, features="all+state", sessions=sessions, quick=True, n_jobs=1)
+    return train_moderator(utterances, model="RF-cw", features="all+state", sessions=sessions, quick=True, n_jobs=1)
 
 
 def test_the_moderator_keeps_the_state_the_dataset_gives(knows, utterances, monkeypatch):
@@ -74,9 +74,9 @@ def test_what_it_cannot_take_is_named(knows, utterances, real_data, tmp_path):
         knows.decide(row.drop("duration_pause"))
     plain = load_utterances(real_data, **PAPER_VARIANT)
     with pytest.raises(ModeratorError, match="load_with_state"):
-        train_moderator(plain, features="all+state", quick=True)
+        train_moderator(plain, model="RF-cw", features="all+state", quick=True)
     with pytest.raises(ModeratorError, match="another delay"):
-        train_moderator(utterances, features="state", quick=True, delay=1.0)
+        train_moderator(utterances, model="RF-cw", features="state", quick=True, delay=1.0)
     whole = load_with_state(real_data, 2.0)
     last = whole[whole["session"] == "2022-08-22_11-08-31"]  # the recording ends without a pause
     with pytest.raises(ModeratorError, match="no pause"):
