@@ -7,7 +7,11 @@ set: the paper's 88 features, the 88 with the discussion's state
 (:mod:`topicutils.data.state`) and the state alone. A model is then named with its set,
 ``RF-cw · all+state``. :func:`ablation_sets` takes one state feature or one group away at a
 time; :func:`without_the_rule` scores only the utterances where the robot's rule did not
-fire, where the robot's own turn (which the annotator saw) cannot have shaped the label.
+fire, where the robot's own turn (which the annotator saw) cannot have shaped the label;
+:func:`explain_state` gives the SHAP values of a tree model's state features. How early it
+can decide: :func:`delay_runner` gives the utterances as the robot has them at a shorter
+delay, and :func:`delay_curve` scores each delay's study, with the topic ends caught within a
+budget of untimely changes (:func:`caught_within`).
 """
 
 from __future__ import annotations
