@@ -59,8 +59,8 @@ def test_a_feature_of_the_future_would_be_caught(full, monkeypatch):
     """The check has teeth: the pause uncapped, which runs past the decision, is caught."""
     from topicutils.data import state as module
 
-    uncapped = lambda rows, delay: rows["duration_pause"].to_numpy(float)  # noqa: E731
-    monkeypatch.setitem(module.STATE_FEATURES, "state_silence", uncapped)
+    monkeypatch.setitem(module.STATE_FEATURES, "state_silence",
+                        lambda rows, delay: rows["duration_pause"].to_numpy(float))
     rng = np.random.default_rng(0)
     session = full[full["session"] == "2022-06-27_11-03-43"]
     before = discussion_state(session, 2.0)

@@ -94,7 +94,7 @@ def test_the_decide_process_takes_the_robots_events(knows, utterances, tmp_path)
     lines = [json.dumps({"discussion": list(rows["participant"].unique())}), said[0], '{"topic": "robots at home"}',
              said[1], '{"follow_up": 1}', said[2].replace('"start_0": ', '"start_0": null, "x": ')]
     done = subprocess.run([sys.executable, "-m", "topicutils", "decide", "--model", str(saved)], input="\n".join(lines),
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     replies = [json.loads(line) for line in done.stdout.splitlines()]
     assert done.returncode == 0 and len(replies) == len(lines)
     assert replies[1]["decision"] and replies[2] == {"topic": "robots at home"} and replies[4] == {"follow_up": 1}

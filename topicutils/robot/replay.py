@@ -128,5 +128,5 @@ def replay_feature_sets(utterances: pd.DataFrame, feature_sets: dict[str, str], 
     for i, (name, features) in enumerate(feature_sets.items()):
         _, rows = replay_every_session(utterances, sessions, progress, offline=False, features=features, **training)
         keep = rows["model"] == "online" if i else rows["model"].isin(["online", "rule"])
-        parts.append(rows[keep].assign(model=lambda t: t["model"].replace({"online": name})))
+        parts.append(rows[keep].assign(model=rows.loc[keep, "model"].replace({"online": name})))
     return pd.concat(parts, ignore_index=True)
