@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from topicutils.data.state import DECISION_DELAY
 from topicutils.extraction import body
 from topicutils.live import acoustics as live_acoustics
 from topicutils.live import body as live_body
@@ -59,7 +60,9 @@ class LiveModerator:
                  delay: float | None = None, robot=(0.0, 0.0, 0.3), audio_seconds: float = 30.0,
                  body_seconds: float = 30.0, **detector):
         self.moderator, self.participants = moderator, [str(p) for p in participants]
-        self.delay = moderator.delay if delay is None and moderator.delay is not None else (delay or 2.0)
+        if delay is None:  # the moderator's own, where it reads the state; else the paper's
+            delay = moderator.delay if moderator.delay is not None else DECISION_DELAY
+        self.delay = float(delay)
         self.body_ids, self.robot = {int(k): int(v) for k, v in body_ids.items()}, robot
         n = len(self.participants)
         self.voice = StreamingVoiceActivity(n, rate, **detector)

@@ -53,7 +53,7 @@ def _stream(moderator: Moderator, rows: pd.DataFrame) -> list[tuple[str, object]
     """The utterances in order, with the robot's topic changes and follow-up questions
     between them for a moderator that keeps the discussion's state
     (:func:`topicutils.data.state.robot_events`)."""
-    if not getattr(moderator, "reads_state", False):
+    if not moderator.reads_state:
         return [("utterance", index) for index in rows.index]
     missing = rows.index[rows["duration_pause"].isna()]
     if len(missing):

@@ -180,10 +180,10 @@ def findings(summary: pd.DataFrame, unfired: pd.DataFrame, against_88: pd.DataFr
                 f"{key}_aim": _aim(with_state["mean"], aims[task_name])}
         pair = against_88.set_index(["task", "model"]).loc[(task_name, with_state["model"])]
         out |= {f"p_{key}": float(pair["wilcoxon_p"]), f"verdict_{key}": _verdict(pair)}
-    paired = against_88.set_index(["task", "model"]).loc[("step1", out["best_step1_state"])]
+        if task_name == "step1":
+            out |= {"state_wins": int(pair["wins"]), "state_losses": int(pair["losses"])}
     state = [f for f in importance.index if f in STATE_COLUMNS]
-    return out | dict(state_wins=int(paired["wins"]), state_losses=int(paired["losses"]), top_state=state[0],
-                      top_state_rank=list(importance.index).index(state[0]) + 1)
+    return out | {"top_state": state[0], "top_state_rank": list(importance.index).index(state[0]) + 1}
 
 
 def delay_runner(variant: str = "public", delay: float = DECISION_DELAY, **settings) -> ExperimentRunner:
