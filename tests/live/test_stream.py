@@ -17,14 +17,43 @@ def moderator(real_data):
     return train_moderator(load_utterances(real_data, **PAPER_VARIANT), model="LR", quick=True, n_jobs=1)
 
 
-def _stream(live: LiveModerator, channels, rate, joints, chunk: float = 0.25) -> list:
-    size, events = int(chunk * rate), []
+def _stream(live: LiveModerator, channels, rate, joints, chunk: float = 0.25, *, body_lag: int = 0,
+            body_clock: float = 0.0, heard=lambda k, t: True, again=()) -> list:
+    """Stream the channels in chunks, each stamped with its time, and the body frames of
+    each chunk ``body_lag`` chunks late, shuffled, stamped ``body_clock`` seconds ahead;
+    ``heard(k, t)``: whether channel ``k``'s chunk at ``t`` arrives; ``again``: the
+    ``(channel, time)`` of chunks that arrive once more after it."""
+    size, events, late = int(chunk * rate), [], []
     for at in range(0, channels.shape[1], size):
         t = at / rate
-        events += live.body(joints[(joints["time"] >= t) & (joints["time"] < t + chunk)])
+        frames = joints[(joints["time"] >= t) & (joints["time"] < t + chunk)]
+        late.append(frames.sample(frac=1, random_state=at).assign(time=lambda f: f["time"] + body_clock))
+        if len(late) > body_lag:
+            events += live.body(late.pop(0))
         for k, signal in enumerate(channels):
-            events += live.audio(k, signal[at:at + size], t)
+            if heard(k, t):
+                events += live.audio(k, signal[at:at + size], t)
+            if (k, t) in again:
+                events += live.audio(k, signal[at:at + size], t)
+    for frames in late:
+        events += live.body(frames)
     return events + live.close()
+
+
+def _live(recording, moderator, joints=None) -> tuple[LiveModerator, pd.DataFrame]:
+    channels, rate, _, folder = recording
+    joints = body.read_body_tracking(folder / "body.json") if joints is None else joints
+    return LiveModerator(moderator, [f"p{k}" for k in range(len(channels))], rate,
+                         body.match_bodies(joints, len(channels))), joints
+
+
+def _said(events) -> pd.DataFrame:
+    return pd.DataFrame([dict(end=round(e.data["end"], 2), decision=e.data["decision"], unheard=e.data["unheard"])
+                         for e in events if e.kind == "decision"])
+
+
+def _errors(events, text: str) -> list:
+    return [e for e in events if e.kind == "error" and text in e.data["error"]]
 
 
 def test_a_streamed_session_gets_the_offline_replays_decisions(recording, moderator, tmp_path):
@@ -56,11 +85,12 @@ def test_without_body_frames_no_decision_is_invented(recording, moderator):
     heard = channels[:, : int(16 * rate)]  # 16 s of the session, the camera stopping after 10 s
     events = _stream(live, heard, rate, joints[joints["time"] < 10.0])
     errors = [e for e in events if e.kind == "error"]
-    assert errors and all("no body frames" in e.data["error"] for e in errors)
+    assert errors and all("no body frames" in e.data["error"] for e in errors if e.due < 16.0)
+    assert all("the stream ended before the decision was due" in e.data["error"] for e in errors if e.due >= 16.0)
     assert all(e.due < 10.0 + 1 for e in events if e.kind == "decision")
 
 
-def test_the_live_command_prints_its_events_and_serves_them_over_tcp(recording, moderator, tmp_path):
+def test_the_live_command_prints_its_events_and_serves_them_over_tcp(recording, moderator, tmp_path, capsys):
     import json
     import socket
     import subprocess
@@ -85,6 +115,80 @@ def test_the_live_command_prints_its_events_and_serves_them_over_tcp(recording, 
     decisions = [e for e in printed if e["event"] == "decision"]
     assert len(decisions) == len(offline) and all("features" not in e and e["made"] >= e["due"] for e in decisions)
     assert served == printed[-len(served):] and sum(e["event"] == "decision" for e in served) >= len(offline) - 2
-    bad = subprocess.run([sys.executable, "-m", "topicutils", "live", "--model", str(saved), "--source",
-                          str(tmp_path)], capture_output=True, text=True, timeout=120, check=False)
-    assert bad.returncode == 2 and "needs its .wav files" in bad.stderr
+    from topicutils.cli import main
+
+    assert main(["live", "--model", str(saved), "--source", str(tmp_path)]) == 2  # in this process: no second start
+    assert "needs its .wav files" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def piece(recording, moderator):
+    """The first 30.5 s of the recording (its channels, rate and body frames: seven
+    utterances, the last decided at 30.09 s), and the decisions of its plain stream."""
+    channels, rate, _, folder = recording
+    joints = body.read_body_tracking(folder / "body.json")
+    channels, joints = channels[:, : int(30.5 * rate)], joints[joints["time"] < 30.5]
+    return channels, rate, joints, _said(_stream(_live(recording, moderator, joints)[0], channels, rate, joints))
+
+
+def test_body_frames_late_and_out_of_order_change_no_decision(recording, moderator, piece):
+    channels, rate, joints, on_time = piece
+    late = _stream(_live(recording, moderator, joints)[0], channels, rate, joints, body_lag=1)  # 0.25 s late
+    pd.testing.assert_frame_equal(_said(late), on_time)  # within the patience
+    assert not [e for e in late if e.kind == "error"]
+
+
+def test_body_frames_missing_for_a_while_give_errors_not_decisions(recording, moderator, piece):
+    channels, rate, joints, _ = piece
+    hole = (joints["time"] >= 4.0) & (joints["time"] < 12.0)
+    events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints[~hole])
+    errors = [e for e in events if e.kind == "error"]
+    assert len(errors) >= 2 and all(e.data["error"].endswith("not decided") for e in errors)
+    assert all(e.due > 4.0 and e.data["end"] - 2.0 < 12.0 for e in errors)  # each one's window reaches into it
+    ended = [e for e in events if e.kind == "utterance_ended"]
+    assert len(ended) == len(errors) + len(_said(events))  # every utterance decided or said not to be
+    assert [e for e in events if e.kind == "decision" and e.due > 14.0]  # and it goes on after it
+
+
+def test_a_gap_in_a_channel_is_unheard_and_decides_nothing_across_it(recording, moderator, piece):
+    channels, rate, joints, _ = piece
+    _, _, offline, _ = recording
+    speaker, gap = int(offline["active"].iloc[1]), (6.0, 6.75)  # shorter than the patience for a stopped channel
+    events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints,
+                     heard=lambda k, t: k != speaker or not gap[0] <= t < gap[1])
+    assert len(_errors(events, f"channel {speaker}'s audio skips from {gap[0]:.3f} s to {gap[1]:.3f} s")) == 1
+    window = lambda e: (e.data["end"] - 2.5, e.due)
+    across = [e for e in events if e.kind in ("decision", "error") and "end" in e.data
+              and window(e)[0] < gap[1] and window(e)[1] > gap[0]]
+    assert across and all(e.kind == "error" for e in across if e.data["speaker"] == speaker)
+    assert all(speaker in e.data["unheard"] for e in across if e.kind == "decision" and e.data["end"] - 2.0 < gap[1])
+    said = _said(events)
+    later = said[said["end"] > gap[1] + 3.0]
+    assert len(later) and all(u == [] for u in later["unheard"])
+
+
+def test_a_channel_that_stops_leaves_the_others_deciding_until_it_comes_back(recording, moderator, piece):
+    channels, rate, joints, _ = piece
+    stopped = (5.0, 11.0)  # channel 0 sends nothing then, and comes back stamped on time
+    events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints,
+                     heard=lambda k, t: k != 0 or not stopped[0] <= t < stopped[1])
+    stop = _errors(events, "channel 0 has sent no audio since 5.00 s")
+    back = _errors(events, "channel 0 is heard again")
+    assert len(stop) == 1 and len(back) == 1 and back[0].due == pytest.approx(stopped[1])
+    during = [e for e in events if e.kind == "decision" and stopped[0] + 1.0 < e.made < stopped[1]]
+    assert during and all(0 in e.data["unheard"] for e in during)  # the others' decisions went on, naming it
+    assert all(e.made - e.due < 0.3 for e in during)  # and were not held up by it
+
+
+def test_audio_stamped_twice_is_dropped_and_decides_as_once(recording, moderator, piece):
+    channels, rate, joints, once = piece
+    events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints, again={(1, 5.0)})
+    assert len(_errors(events, "chunk at 5.000 s repeats audio it has had to 5.250 s: its first 4000 samples")) == 1
+    pd.testing.assert_frame_equal(_said(events), once)
+
+
+def test_body_frames_on_a_clock_ahead_are_reported_once(recording, moderator, piece):
+    channels, rate, joints, _ = piece
+    events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints, body_clock=2.0)
+    drift = _errors(events, "the body frames run")
+    assert len(drift) == 1 and "ahead of the audio" in drift[0].data["error"]

@@ -11,12 +11,35 @@ decides. Each step returns the :class:`Event` s it brought about:
 - ``utterance_started``, ``utterance_ended`` (with the speaker and the times);
 - ``decision`` (the features, the moderator's class and probabilities, the rule's
   decision, the time it was due and the stream's time when it was made);
-- ``error``, where a decision cannot be made from what was heard (the body frames did not
-  come): nothing is decided from invented data, and the stream goes on.
+- ``error``, where a stream falters or a decision cannot be made from what was heard:
+  nothing is decided from invented data, and the stream goes on.
 
 Times are seconds on the audio's clock, from the stream's start. A decision waits for
 the audio to reach :data:`topicutils.live.acoustics.LOOKAHEAD` past its due time (the
 descriptors' last frames) and for the body frames to reach the due time.
+
+What it does when a stream falters, each with an ``error`` event that says so:
+
+- **A gap in a channel's audio** (a chunk stamped later than where the channel's audio
+  has come to, by more than :data:`CLOCK_TOLERANCE`): the gap is filled with samples
+  marked unheard (NaN), so that the channels stay in step: voice activity hears nobody
+  there, and its noise floor leaves them out. A decision whose speaker's audio window
+  overlaps a gap is not made; one whose window another channel's gap overlaps names that
+  channel (``unheard``). A chunk stamped earlier (it repeats audio already heard) loses
+  its repeated samples.
+- **A channel that stops** (it falls :data:`CHANNEL_PATIENCE` behind the furthest): it is
+  unheard from where its audio stopped, a gap kept in step with the slowest channel still
+  heard, so that the others' decisions go on. Its audio stamped within that gap comes too
+  late and is dropped; once a chunk runs past the gap, the channel is heard again (an
+  event says so).
+- **Body frames late, out of order or missing**: a decision waits up to
+  :data:`BODY_PATIENCE` past its due time for the frames to reach it, then is given up;
+  frames are kept by their times, whatever order they come in; a decision whose window
+  has no frame at all, or too few for a feature (a body not seen), is not made.
+- **Clocks that drift**: body frames stamped more than :data:`DRIFT_TOLERANCE` ahead of
+  the audio are reported (once, until the clocks agree again) and used at their own
+  times. The streams must share one clock (Lab Streaming Layer's time correction gives
+  one); the moderator cannot tell which of two drifting clocks is right.
 """
 
 from __future__ import annotations
@@ -28,13 +51,22 @@ import numpy as np
 
 from topicutils.data.state import DECISION_DELAY
 from topicutils.extraction import body
+from topicutils.extraction.acoustics import WINDOW
 from topicutils.live import acoustics as live_acoustics
 from topicutils.live import body as live_body
 from topicutils.live.voice import StreamingVoiceActivity, Utterance
-from topicutils.robot.moderator import Moderator
+from topicutils.robot.moderator import Moderator, ModeratorError
 
 #: How long past its due time a decision waits for body frames before it is given up.
 BODY_PATIENCE = 0.5
+#: How far (seconds) a chunk's time may be from where its channel's audio has come to
+#: before the difference counts as a gap or a repeat: half an analysis frame.
+CLOCK_TOLERANCE = 0.005
+#: How far (seconds) a channel may fall behind the furthest one before it counts as stopped.
+CHANNEL_PATIENCE = 1.0
+#: How far (seconds) the body frames' times may run ahead of the audio before it is reported:
+#: more than a chunk of audio (at most 1 s), which frames given first may lead by.
+DRIFT_TOLERANCE = 1.5
 
 
 @dataclass(frozen=True)
@@ -73,25 +105,48 @@ class LiveModerator:
         self._pending: deque[tuple[Utterance, float]] = deque()  # decisions to make: utterance, speech on topic
         self._started: set[tuple[int, float]] = set()
         self._speech = 0.0  # on the current topic
+        self._gaps: deque[tuple[int, float, float]] = deque()  # (channel, start, stop) filled with silence
+        self._stopped: dict[int, float] = {}  # channel: where its audio stopped
+        self._drifting = False
         moderator.start(self.participants)
 
     # -- the streams ---------------------------------------------------------------
     def audio(self, channel: int, samples, at: float | None = None) -> list[Event]:
-        """Take one channel's next samples; return the events they brought about."""
-        samples = np.asarray(samples, dtype=float).ravel()
-        self.audio_buffer.write(channel, samples)
-        self._written[channel] += len(samples) / self.voice.rate
-        events = []
-        for utterance in self.voice.feed(channel, samples, at):
-            events += self._ended(utterance)
+        """Take one channel's next samples (``at``: the time of the first, seconds since the
+        stream's start; None: they follow on from the last); return the events they
+        brought about."""
+        if not 0 <= channel < len(self.participants):
+            raise ValueError(f"channel {channel} is not one of the stream's {len(self.participants)}")
+        samples, events = np.asarray(samples, dtype=float).ravel(), []
+        heard = self._written[channel]
+        if at is not None and at > heard + CLOCK_TOLERANCE:
+            events += self._fill(channel, at, f"channel {channel}'s audio skips from {heard:.3f} s to {at:.3f} s")
+        elif at is not None and at < heard - CLOCK_TOLERANCE:
+            repeated = min(round((heard - at) * self.voice.rate), len(samples))
+            samples = samples[repeated:]
+            events.append(self._error(at, {"channel": channel}, f"channel {channel}'s chunk at {at:.3f} s repeats "
+                                      f"audio it has had to {heard:.3f} s: its first {repeated} samples dropped"))
+            at = heard
+        if channel in self._stopped and len(samples):
+            del self._stopped[channel]
+            events.append(self._error(heard, {"channel": channel}, f"channel {channel} is heard again"))
+        events += self._write(channel, samples)
+        events += self._fill_stopped()
         events += self._started_now()
         return events + self._decide()
 
     def body(self, frames) -> list[Event]:
         """Take body-tracking frames (rows as :func:`topicutils.extraction.body.joints_from_export`
-        gives them); return the decisions they let be made."""
+        gives them); return the events they brought about."""
         self.body_buffer.write(frames)
-        return self._decide()
+        events = []
+        ahead = self.body_buffer.latest - self._written.max()
+        if ahead > DRIFT_TOLERANCE and not self._drifting:
+            events.append(self._error(self.body_buffer.latest, {},
+                                      f"the body frames run {ahead:.2f} s ahead of the audio: the streams' clocks "
+                                      "differ (give both one clock); their frames are used at their own times"))
+        self._drifting = ahead > DRIFT_TOLERANCE
+        return events + self._decide()
 
     def new_topic(self) -> None:
         """The robot has changed the topic: the speech on it starts from 0."""
@@ -103,18 +158,68 @@ class LiveModerator:
         self.moderator.follow_up()
 
     def close(self) -> list[Event]:
-        """The streams have ended: the utterances still going on end, and the decisions
-        whose audio has come are made."""
+        """The streams have ended: the utterances still going on end, the decisions whose
+        audio has come are made, and the others are said not to be."""
         events = []
         for utterance in self.voice.close():
             events += self._ended(utterance)
-        return events + self._decide()
+        events += self._decide()
+        while self._pending:
+            utterance, _ = self._pending.popleft()
+            events.append(self._error(utterance.end + self.delay, {"speaker": utterance.speaker, "end": utterance.end},
+                                      "the stream ended before the decision was due: not decided"))
+        return events
 
     # -- inside --------------------------------------------------------------------
     @property
     def now(self) -> float:
         """The stream's time: how far every channel's audio has come."""
         return float(self._written.min())
+
+    def _error(self, due: float, data: dict, error: str) -> Event:
+        return Event("error", float(due), self.now, data | {"error": error})
+
+    def _write(self, channel: int, samples: np.ndarray) -> list[Event]:
+        self.audio_buffer.write(channel, samples)
+        self._written[channel] += len(samples) / self.voice.rate
+        events = []
+        for utterance in self.voice.feed(channel, samples):
+            events += self._ended(utterance)
+        return events
+
+    def _fill(self, channel: int, until: float, why: str) -> list[Event]:
+        """Fill ``channel`` with unheard samples (NaN) from where its audio has come to ``until``."""
+        start = float(self._written[channel])
+        missing = round((until - start) * self.voice.rate)
+        if missing <= 0:
+            return []
+        if self._gaps and self._gaps[-1][0] == channel and abs(self._gaps[-1][2] - start) < 1e-9:
+            self._gaps[-1] = (channel, self._gaps[-1][1], start + missing / self.voice.rate)  # it goes on
+        else:
+            self._gaps.append((channel, start, start + missing / self.voice.rate))
+        while self._gaps and self._gaps[0][2] < self.now - self.audio_buffer.capacity / self.voice.rate:
+            self._gaps.popleft()
+        events = [self._error(start, {"channel": channel}, f"{why}: the gap is unheard")] if why else []
+        return events + self._write(channel, np.full(missing, np.nan))
+
+    def _fill_stopped(self) -> list[Event]:
+        """Take a channel that has fallen :data:`CHANNEL_PATIENCE` behind the furthest as
+        stopped, and keep every stopped channel unheard up to the slowest one still heard."""
+        furthest, events = float(self._written.max()), []
+        for channel in range(len(self.participants)):
+            if channel not in self._stopped and furthest - self._written[channel] > CHANNEL_PATIENCE:
+                self._stopped[channel] = float(self._written[channel])
+                events.append(self._error(self._written[channel], {"channel": channel},
+                                          f"channel {channel} has sent no audio since {self._written[channel]:.2f} s, "
+                                          f"the others have reached {furthest:.2f} s: unheard until it comes back"))
+        heard = [self._written[c] for c in range(len(self.participants)) if c not in self._stopped]
+        for channel in self._stopped:
+            events += self._fill(channel, min(heard, default=furthest), "")
+        return events
+
+    def _unheard(self, start: float, stop: float) -> list[int]:
+        """The channels with a gap between ``start`` and ``stop`` (seconds)."""
+        return sorted({c for c, a, b in self._gaps if a < stop and b > start})
 
     def _started_now(self) -> list[Event]:
         events = []
@@ -148,7 +253,18 @@ class LiveModerator:
                                                                       "not decided"}))
                 continue
             self._pending.popleft()
-            events.append(self._decision(utterance, speech, due))
+            where = {"speaker": utterance.speaker, "end": utterance.end}
+            window = utterance.end - WINDOW - live_acoustics.LEAD
+            if utterance.speaker in self._unheard(window, due + live_acoustics.LOOKAHEAD):
+                events.append(self._error(due, where, f"channel {utterance.speaker}'s audio has a gap in the "
+                                                      "utterance's window: not decided"))
+            elif not len(self.body_buffer.read(utterance.end - WINDOW, due)):
+                events.append(self._error(due, where, "no body frames in the utterance's window: not decided"))
+            else:
+                try:
+                    events.append(self._decision(utterance, speech, due))
+                except ModeratorError as error:  # a feature missing: frames of only some bodies came
+                    events.append(self._error(due, where, f"{error}: not decided"))
         return events
 
     def _silence(self, utterance: Utterance) -> float:
@@ -171,8 +287,10 @@ class LiveModerator:
                           "duration_pause": self._silence(utterance), "start_0": utterance.start,
                           "end_0": utterance.end}
         decision = self.moderator.decide(row)
+        unheard = self._unheard(utterance.end - WINDOW, due)
         return Event("decision", due, self.now, {"speaker": utterance.speaker, "start": utterance.start,
-                                                 "end": utterance.end, **decision.as_dict(), "features": row})
+                                                 "end": utterance.end, **decision.as_dict(), "unheard": unheard,
+                                                 "features": row})
 
 
 def stream_folder(folder, moderator: Moderator, chunk: float = 0.1, realtime: bool = False):

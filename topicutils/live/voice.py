@@ -9,11 +9,13 @@ and decides a frame once every channel has it, with the same rules. What it cann
 live is the whole recording's noise floor (its 10th percentile of the log energy): it uses
 the 10th percentile of the channel's frames so far, over the last ``history`` seconds,
 refreshed every ``refresh`` seconds. An utterance is known to have ended once the
-silence after it reaches 750 ms; it is then emitted with its start and end times.
+silence after it reaches 750 ms; it is then emitted with its start and end times. Samples
+that were not heard (NaN: a gap in the stream) make unvoiced frames that the floor leaves out.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections import deque
 from dataclasses import dataclass
 
@@ -105,7 +107,9 @@ class StreamingVoiceActivity:
         k = self._decided
         self._ring[:, k % self._history] = energy
         if k % self._refresh == 0 or k < self._refresh:
-            self._floor = np.nanpercentile(self._ring, 10, axis=1)
+            with warnings.catch_warnings():  # a channel unheard so far (NaN, see LiveModerator) has no floor yet
+                warnings.simplefilter("ignore", RuntimeWarning)
+                self._floor = np.nanpercentile(self._ring, 10, axis=1)
         voiced = energy > self._floor + self.margin
         loudest = np.where(voiced, energy, -np.inf).max()
         voiced &= energy >= loudest - self.overlap
