@@ -26,6 +26,8 @@ data in the extraction chapter):
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pandas as pd
 
@@ -38,7 +40,10 @@ F0 = "F0semitoneFrom27.5Hz_sma3nz"
 WINDOW = 2.0  # seconds before and after an utterance's end
 
 
+@functools.lru_cache(maxsize=1)
 def _smile():
+    """One extractor for the process: building one reads its config and the installed
+    packages' metadata, which takes longer than extracting a decision's few seconds."""
     import opensmile
 
     return opensmile.Smile(feature_set=opensmile.FeatureSet.eGeMAPSv02,
