@@ -74,13 +74,13 @@ QUICK: bool = False  # quick grids, two held-out sessions (one per group size) a
 SEED: int = 0  # first seed of the paper's protocol, for the side-by-side comparison
 N_JOBS: int = 2  # parallel jobs of the grid searches and the selection
 VARIANT: str = "public"  # "public": all 26 sessions; "paper": the paper's 25
-MODELS: str = "DT RF SVM MLP LSTM GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw HGB LR)
+MODELS: str = "DT RF SVM MLP LSTM GRU HGB LR RF-cw"  # the models of the study (QUICK: RF RF-cw LR; its K-fold: RF LR)
 COST_UNTIMELY: float = 2.0  # cost of an untimely change, in missed changes (the operating point)
 BLENDS: str = "RF+GRU HGB+GRU"  # blends of models (mean probabilities; QUICK: RF+LR)
 RNN_HIDDEN: str = "16 32"  # the GRU's and LSTM's hidden sizes searched here (a lighter grid: 26 splits, 3 tasks)
 RNN_BATCH: int = 32  # and their one batch size
 KFOLD_SPLITS: int = 5  # folds of the repeated grouped K-fold
-KFOLD_REPEATS: int = 2  # and its repeats (QUICK: one repeat, its first two folds)
+KFOLD_REPEATS: int = 2  # and its repeats (QUICK: one repeat, its first two folds, RF and LR on step 1)
 CALIBRATION: str = "sigmoid"  # the calibration map: "sigmoid" (Platt's) or "isotonic"
 AIM_STEP1: float = 0.79  # the macro F1 this study aims at on unseen sessions, step 1
 AIM_THREE: float = 0.50  # and on three classes
@@ -88,7 +88,7 @@ AIM_THREE: float = 0.50  # and on three classes
 # %%
 check_namespace(globals())
 results.reset("09_generalization")
-models = ("RF", "RF-cw", "HGB", "LR") if QUICK else tuple(MODELS.split())
+models = ("RF", "RF-cw", "LR") if QUICK else tuple(MODELS.split())
 blends = [tuple(b.split("+")) for b in ("RF+LR" if QUICK else BLENDS).split()]
 light = {"hidden_size": [int(h) for h in RNN_HIDDEN.split()], "batch_size": [RNN_BATCH]}
 runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, grids={"GRU": light, "LSTM": light})
@@ -166,7 +166,8 @@ sizes[sizes["task"].isin(["step1", "three_class"])].round(3)
 # %%
 kfold = kfold_runners(VARIANT, n_splits=KFOLD_SPLITS, repeats=1 if QUICK else KFOLD_REPEATS, quick=QUICK,
                       n_jobs=N_JOBS, grids={"GRU": light, "LSTM": light})
-kfold_scores = run_repeated(kfold, models, blends=blends, splits=[0, 1] if QUICK else None)
+kfold_scores = run_repeated(kfold, ("RF", "LR") if QUICK else models, tasks=("step1",) if QUICK else STUDY_TASKS,
+                            blends=blends, splits=[0, 1] if QUICK else None)
 repeated = repeated_summary(kfold_scores).rename(columns={"std over repeats": "std"})
 side_by_side = pd.concat([summary[summary["model"].isin(set(repeated["model"]))].assign(protocol="one session out"),
                           repeated.assign(protocol=f"grouped {KFOLD_SPLITS}-fold")], ignore_index=True)

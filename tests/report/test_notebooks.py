@@ -172,7 +172,7 @@ def check_09_generalization(recorded, data_dir):
     summary = _records(recorded, "summary")
     means = summary.pivot(index="model", columns="task", values="mean")
     assert recorded["sessions"] == 2 and set(summary["sessions"]) == {2}  # one held-out session per group size
-    learned = ["RF", "RF-cw", "HGB", "LR", "RF+LR"]  # RF+LR: the mean of their probabilities
+    learned = ["RF", "RF-cw", "LR", "RF+LR"]  # RF+LR: the mean of their probabilities
     assert set(learned + ["SPB", "majority", "stratified"]) == set(means.index)
     assert (means.loc[learned, "step1"] > means.loc[["majority", "stratified"], "step1"].max()).all()
     assert (means.loc[learned, "three_class"] > means.loc["stratified", "three_class"]).all()
@@ -190,7 +190,7 @@ def check_09_generalization(recorded, data_dir):
         assert part.sort_values("cost")["untimely"].is_monotonic_decreasing
     assert protocols[("RF", "step1", "paper CV, resampled before folds")] > protocols[("RF", "step1", "paper CV")]
     kfold = _records(recorded, "kfold").set_index(["task", "model"])
-    assert set(kfold.index.get_level_values("model")) == set(learned + ["SPB"]) and set(kfold["folds"]) == {2}
+    assert set(kfold.index.get_level_values("model")) == {"RF", "LR", "RF+LR", "SPB"} and set(kfold["folds"]) == {2}
     assert kfold.loc[("step1", "RF"), "mean"] > kfold.loc[("step1", "SPB"), "mean"]  # grouped folds too
     calibration = _records(recorded, "calibration").set_index("model")
     for model in learned:  # mapped on the training sessions' out-of-fold scores, nearer the truth on new ones

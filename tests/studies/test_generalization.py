@@ -245,7 +245,7 @@ def _kept_by_a_study(runner_of, splits) -> int:
     gc.collect()
     before = tracemalloc.get_traced_memory()[0]
     runner = runner_of()
-    study = run_study(runner, ["GRU"], splits, tasks=("step1", "step2"), rule=None)
+    study = run_study(runner, ["GRU"], splits, tasks=("step1",), rule=None)
     gc.collect()
     kept = tracemalloc.get_traced_memory()[0] - before
     del runner, study
@@ -264,6 +264,6 @@ def test_what_a_study_keeps_grows_by_its_predictions_per_held_out_session_not_by
     finally:
         tracemalloc.stop()
     # a held-out session's share of the study's tables (its rows' scores, held out and out of fold) is some
-    # 0.03 MB; the fitted searches held in memory, with their folds' scalers and their copies of the rows,
-    # kept some 9 MB more per session
-    assert two - one < 1.5e6, f"{(two - one) / 1e6:.1f} MB more kept for one more held-out session"
+    # 0.03 MB; the fitted searches held in memory (the runner not releasing them), with their folds' scalers
+    # and their copies of the rows, kept some 0.6 MB more per session of this small table
+    assert two - one < 0.3e6, f"{(two - one) / 1e6:.2f} MB more kept for one more held-out session"
