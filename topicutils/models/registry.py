@@ -76,7 +76,7 @@ MODELS = {
     "RF": ModelSpec(
         "RF", lambda seed: RandomForestClassifier(criterion="gini", random_state=seed, n_jobs=1),
         grid={"n_estimators": [50, 100, 200], "max_depth": [5, 10, 20, None]},
-        quick_grid={"n_estimators": [50], "max_depth": [10, None]}),
+        quick_grid={"n_estimators": [25], "max_depth": [10, None]}),
     "SVM": ModelSpec(
         "SVM", lambda seed: SVC(kernel="rbf", random_state=seed),
         grid={"C": [0.1, 1, 10, 100], "gamma": ["scale", 0.01, 0.1, 1]},
@@ -101,7 +101,7 @@ MODELS = {
         "RF-cw", lambda seed: RandomForestClassifier(criterion="gini", class_weight="balanced_subsample",
                                                      random_state=seed, n_jobs=1),
         grid={"n_estimators": [50, 100, 200], "max_depth": [5, 10, 20, None]},
-        quick_grid={"n_estimators": [50], "max_depth": [10, None]}, balance=False, paper=False),
+        quick_grid={"n_estimators": [25], "max_depth": [10, None]}, balance=False, paper=False),
     "HGB": ModelSpec(
         # balanced as the paper's models are: scikit-learn 1.9's HGB bins weighted rows by weighted
         # percentiles, which makes any class or sample weight cost seconds per fit here
