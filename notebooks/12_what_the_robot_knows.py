@@ -54,6 +54,8 @@ from topicutils.robot.replay import replay_feature_sets
 from topicutils.studies.generalization import STUDY_TASKS, held_out, session_runner
 from topicutils.studies.knowledge import (
                                        FEATURE_SETS,
+                                       grid_text,
+                                       light_grids,
                                        ablation_effects,
                                        ablation_sets,
                                        best_of,
@@ -83,6 +85,8 @@ ABLATION_TASKS: str = "step1"  # the ablations' tasks (each adds 26 searches per
 DELAYS: str = "0 0.5 1 1.5 2"  # the decision delays compared on step 1, seconds (QUICK: 0 and 2)
 DELAY_MODELS: str = "RF-cw GRU"  # the models compared at each delay (QUICK: RF-cw); the GRU hears the samples so far
 BUDGET: float = 0.05  # the untimely changes allowed, as a share of the 'not appropriate' utterances
+LIGHT_TREES: int = 100  # > 0: the ablations and the delays search the forest's depth at this many trees, the GRU
+                        # at its first hidden size (the comparisons above search the full grids); 0: full grids
 AIM_STEP1: float = 0.80  # the macro F1 this study aims at on unseen sessions, step 1
 AIM_THREE: float = 0.58  # and on three classes
 
@@ -93,6 +97,7 @@ models = ("RF-cw",) if QUICK else tuple(MODELS.split())
 tasks = ("three_class", "step1") if QUICK else STUDY_TASKS
 light = {"GRU": {"hidden_size": [int(h) for h in RNN_HIDDEN.split()], "batch_size": [RNN_BATCH]}}
 runner = session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, delay=DELAY, grids=light)
+lighter = light_grids(light, ABLATED, LIGHT_TREES) if LIGHT_TREES and not QUICK else light  # ablations, delays
 splits = held_out(runner, per_size=1 if QUICK else None)
 f"{len(splits)} held-out sessions, models {', '.join(models)}, decisions {DELAY:g} s after each utterance's end"
 
@@ -164,14 +169,18 @@ both[both["model"].isin([best[(t, f)]["model"] for t in ("step1", "three_class")
 # ## What each part adds
 # The ablations take one thing from {glue:text}`ablated`'s 88 features with the state at a
 # time: each state feature, the whole state, the acoustic or the Kinect features. A change
-# below 0 means the part helped on unseen sessions.
+# below 0 means the part helped on unseen sessions. Each ablated model and the model it is
+# set against search the same grid ({glue:text}`ablation_grid`), so that a change is the
+# part's alone.
 
 # %%
 sets = ablation_sets("all+state") if not QUICK else {"without silence": "all+state-state_silence",
                                                       "without Kinect": "all+state-kinect"}
-ablation = run_state_study(runner, [ABLATED], splits, tasks=tuple(ABLATION_TASKS.split()), rule=None,
-                           feature_sets=[f for f in sets.values() if f not in FEATURE_SETS.values()])  # not run again
-effects = ablation_effects(pd.concat([study.scores, ablation.scores]), labelled(ABLATED, "all+state"),
+ablation_runner = runner if lighter == light else session_runner(VARIANT, quick=QUICK, n_jobs=N_JOBS, delay=DELAY,
+                                                                 grids=lighter)
+ablation = run_state_study(ablation_runner, [ABLATED], splits, tasks=tuple(ABLATION_TASKS.split()), rule=None,
+                           feature_sets=["all+state", *sets.values()])  # cached where the study ran them already
+effects = ablation_effects(ablation.scores, labelled(ABLATED, "all+state"),
                            {what: labelled(ABLATED, f) for what, f in sets.items()}, random_state=SEED)
 plot_ablation(effects);
 
@@ -196,12 +205,13 @@ plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", 
 # the after features are rebuilt from the 4 Hz samples heard by then
 # (`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
 # at 0 s there are none); a sequence model hears the 4 Hz samples up to the delay. Each model
-# on the 88 features with the state, on the same held-out sessions, at each delay:
+# on the 88 features with the state, on the same held-out sessions, at each delay (searching,
+# as the ablations do, {glue:text}`ablation_grid` for the forest):
 
 # %%
 delays = (0.0, 2.0) if QUICK else tuple(float(d) for d in DELAYS.split())
 at_delays = ("RF-cw",) if QUICK else tuple(DELAY_MODELS.split())
-by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS, grids=light), at_delays, splits,
+by_delay = {d: run_state_study(delay_runner(VARIANT, d, quick=QUICK, n_jobs=N_JOBS, grids=lighter), at_delays, splits,
                                tasks=("step1",), feature_sets=("all+state",), rule=None)
             for d in delays}
 curve = delay_curve(by_delay, runner.utterances, budget=BUDGET, random_state=SEED)
@@ -239,7 +249,7 @@ results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(top
              topics=int(topics["topics"].sum()), changes=int(topics["changes"].sum()),
              follow_ups=int(topics["follow_ups"].sum()), starts_without_robot=int(topics["starts_without_robot"].sum()),
              spb_step1=value(summary, model="SPB", task="step1"), aim_step1=AIM_STEP1, aim_three=AIM_THREE,
-             n_replayed=len(replayed), budget=BUDGET, **delay_findings(curve, BUDGET, labelled(ABLATED, "all+state")),
+             n_replayed=len(replayed), budget=BUDGET, ablation_grid=grid_text(lighter.get(ABLATED)), **delay_findings(curve, BUDGET, labelled(ABLATED, "all+state")),
              **replay_findings(moderators),
              **findings(summary, unfired, against_88, importance, {"step1": AIM_STEP1, "three_class": AIM_THREE}));
 

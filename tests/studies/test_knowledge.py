@@ -11,12 +11,15 @@ from sklearn.model_selection import LeaveOneGroupOut
 from topicutils.data.features import feature_set
 from topicutils.data.state import STATE_COLUMNS
 from topicutils.experiments.runner import ExperimentRunner, grid
+from topicutils.models.registry import MODELS
 from topicutils.protocol.splits import SessionSplit
 from topicutils.studies.generalization import prediction_table
 from topicutils.studies.knowledge import (
     ablation_effects,
     ablation_sets,
+    grid_text,
     labelled,
+    light_grids,
     rule_fired,
     run_state_study,
     without_the_rule,
@@ -139,3 +142,11 @@ def test_a_sequence_model_reads_the_state_at_every_step_and_learns_from_it():
     cells = grid(["all"], ["GRU"], [0, 1], tasks=("step1",), features=("all+state",))
     runner.run(cells, progress=False)
     assert session_scores(prediction_table(runner, cells))["roc_auc"].mean() > 0.8  # the sequences carry nothing
+
+
+def test_light_grids_keep_the_forests_depths_at_fewer_trees_and_the_grus_first_size():
+    grids = {"GRU": {"hidden_size": [16, 32], "batch_size": [32]}}
+    light = light_grids(grids, "RF-cw", trees=100)
+    assert light["RF-cw"] == {"n_estimators": [100], "max_depth": MODELS["RF-cw"].grid["max_depth"]}
+    assert light["GRU"] == {"hidden_size": [16], "batch_size": [32]} and grids["GRU"]["hidden_size"] == [16, 32]
+    assert "LR" not in light_grids({}, "LR") and grid_text(light["GRU"]) == "hidden_size 16, batch_size 32"

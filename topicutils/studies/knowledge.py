@@ -11,7 +11,8 @@ fire, where the robot's own turn (which the annotator saw) cannot have shaped th
 :func:`explain_state` gives the SHAP values of a tree model's state features. How early it
 can decide: :func:`delay_runner` gives the utterances as the robot has them at a shorter
 delay, and :func:`delay_curve` scores each delay's study, with the topic ends caught within a
-budget of untimely changes (:func:`caught_within`).
+budget of untimely changes (:func:`caught_within`). The ablations and the delays are many
+studies each; :func:`light_grids` gives them lighter searches than the comparison's.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from topicutils.data.sequences import load_sequences, wide_sequences
 from topicutils.data.state import DECISION_DELAY, STATE_COLUMNS
 from topicutils.experiments.runner import Cell, ExperimentRunner
 from topicutils.models.baselines import SpeechPauseHeuristic
+from topicutils.models.registry import MODELS
 from topicutils.protocol.tasks import APPROPRIATE_OR_NEEDED, NOT_APPROPRIATE
 from topicutils.studies.generalization import CHANCE, STUDY_TASKS, Study, run_study, session_runner
 from topicutils.studies.importance import mean_abs, tree_shap
@@ -63,6 +65,26 @@ def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
         parts.append(Study(*(_relabel(t, features) for t in (study.predictions, study.oof, scores, study.members))))
     return Study(*(pd.concat([getattr(p, name) for p in parts], ignore_index=True)
                    for name in ("predictions", "oof", "scores", "members")))
+
+
+def light_grids(grids: dict, forest: str, trees: int = 100) -> dict:
+    """``grids`` with lighter searches for the many studies of the ablations and the delays:
+    the ``forest`` model (an ``n_estimators`` grid) at ``trees`` trees over its full grid's
+    depths, and the GRU at the first of its hidden sizes."""
+    light = dict(grids)
+    grid = MODELS[forest].grid
+    if "n_estimators" in grid:
+        light[forest] = {"n_estimators": [trees], "max_depth": list(grid["max_depth"])}
+    if "GRU" in grids:
+        light["GRU"] = grids["GRU"] | {"hidden_size": grids["GRU"]["hidden_size"][:1]}
+    return light
+
+
+def grid_text(grid: dict | None) -> str:
+    """A searched grid in words, for the text: ``n_estimators 100, max_depth 5/10/None``."""
+    if not grid:
+        return "the model's own grid"
+    return ", ".join(f"{name} {'/'.join(str(v) for v in values)}" for name, values in grid.items())
 
 
 def ablation_sets(base: str = "all+state") -> dict[str, str]:
