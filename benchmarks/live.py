@@ -30,15 +30,15 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread, before numpy and torch load
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import subprocess  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import json
+import platform
+import subprocess
+import tempfile
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -107,7 +107,7 @@ def main() -> None:
     parser.add_argument("--chunk", type=float, default=0.1, help="seconds of audio per chunk")
     parser.add_argument("--name", default="live", help="the results file's name (default: live)")
     args = parser.parse_args()
-    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     import torch
 
     torch.set_num_threads(1)

@@ -54,8 +54,6 @@ from topicutils.robot.replay import replay_feature_sets
 from topicutils.studies.generalization import STUDY_TASKS, held_out, session_runner
 from topicutils.studies.knowledge import (
                                        FEATURE_SETS,
-                                       grid_text,
-                                       light_grids,
                                        ablation_effects,
                                        ablation_sets,
                                        best_of,
@@ -64,7 +62,9 @@ from topicutils.studies.knowledge import (
                                        delay_runner,
                                        explain_state,
                                        findings,
+                                       grid_text,
                                        labelled,
+                                       light_grids,
                                        replay_findings,
                                        run_state_study,
                                        without_the_rule,
