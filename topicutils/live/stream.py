@@ -129,7 +129,7 @@ class LiveModerator:
             at = heard
         if channel in self._stopped and len(samples):
             del self._stopped[channel]
-            events.append(self._error(heard, {"channel": channel}, f"channel {channel} is heard again"))
+            events.append(self._error(self._written[channel], {"channel": channel}, f"channel {channel} is heard again"))
         events += self._write(channel, samples)
         events += self._fill_stopped()
         events += self._started_now()
