@@ -205,8 +205,8 @@ plot_state_dependence(explained, ["state_topic_seconds", "state_topic_prompts", 
 # the after features are rebuilt from the 4 Hz samples heard by then
 # (`topicutils.data.delays`; at 2 s too, so that every delay reads its features alike;
 # at 0 s there are none); a sequence model hears the 4 Hz samples up to the delay. Each model
-# on the 88 features with the state, on the same held-out sessions, at each delay (searching,
-# as the ablations do, {glue:text}`ablation_grid` for the forest):
+# on the 88 features with the state, on the same held-out sessions, at each delay, each
+# searching one grid at every delay ({glue:text}`delay_grids`):
 
 # %%
 delays = (0.0, 2.0) if QUICK else tuple(float(d) for d in DELAYS.split())
@@ -249,7 +249,9 @@ results.glue("12_what_the_robot_knows", sessions=len(splits), n_sessions=len(top
              topics=int(topics["topics"].sum()), changes=int(topics["changes"].sum()),
              follow_ups=int(topics["follow_ups"].sum()), starts_without_robot=int(topics["starts_without_robot"].sum()),
              spb_step1=value(summary, model="SPB", task="step1"), aim_step1=AIM_STEP1, aim_three=AIM_THREE,
-             n_replayed=len(replayed), budget=BUDGET, ablation_grid=grid_text(lighter.get(ABLATED)), **delay_findings(curve, BUDGET, labelled(ABLATED, "all+state")),
+             n_replayed=len(replayed), budget=BUDGET, ablation_grid=grid_text(lighter.get(ABLATED)),
+             delay_grids="; ".join(f"{m}: {grid_text(lighter.get(m))}" for m in at_delays),
+             **delay_findings(curve, BUDGET, labelled(ABLATED, "all+state")),
              **replay_findings(moderators),
              **findings(summary, unfired, against_88, importance, {"step1": AIM_STEP1, "three_class": AIM_THREE}));
 
