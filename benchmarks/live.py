@@ -7,7 +7,9 @@ whether its memory stays flat over an hour.
 
 The discussion is a synthetic session (:func:`topicutils.extraction.synthetic.synthetic_session`)
 played over and over, its times running on, so the stream is as long as asked while only
-one session's audio is held; each chunk's body frames come with its audio. The moderator
+one session's audio is held; each chunk's body frames come with its audio (those of
+:func:`topicutils.live.body.frames_with`, cut from the session's frames, their times moved
+on once a pass: what the tracker's driver would hand over, at no cost of the moderator's). The moderator
 is the default one (:data:`topicutils.robot.moderator.DEFAULT_MODEL`, its quick grid, step
 1), trained on the paper's sessions. The process is pinned to one core with one thread
 (openSMILE's thread shares it).
@@ -80,21 +82,26 @@ def stream(moderator, folder: Path, minutes: float, chunk: float, realtime: bool
                          body.match_bodies(joints, len(channels)))
     size, total = int(chunk * rate), minutes * 60.0
     starts = range(0, channels.shape[1] - size + 1, size)
-    pieces = [(at, frames_with(joints, at, size, rate)) for at in starts]  # read before the clock runs
+    joints = joints.sort_values("time", kind="mergesort", ignore_index=True)
+    times = joints["time"].to_numpy()
+    # each chunk's frames (those of frames_with) as rows first to last, worked out before the clock runs
+    pieces = [(at, np.searchsorted(times, at / rate), np.searchsorted(times, (at + size) / rate)) for at in starts]
+    assert all(frames_with(joints, at, size, rate).index.equals(joints.index[first:last]) for at, first, last in pieces)
     per_pass = len(pieces) * size / rate
     calls, ended, latencies, kinds, memory = [], [], [], {}, []
     next_sample, began = 0.0, time.perf_counter()
     with tqdm(total=round(total), unit="s", desc=f"stream, {chunk * 1000:.0f} ms chunks") as bar:
         for n in range(int(np.ceil(total / per_pass))):
             offset = n * per_pass
-            for at, frames in pieces:
+            shifted = joints.assign(time=times + offset)  # this pass's times, once: the frames come on
+            for at, first, last in pieces:
                 t = offset + at / rate
                 if t >= total:
                     break
                 if realtime:  # this chunk's audio is all in at its end
                     time.sleep(max(0.0, began + t + chunk - time.perf_counter()))
                 started = time.perf_counter()
-                events = live.body(frames.assign(time=frames["time"] + offset), until=t + size / rate)
+                events = live.body(shifted.iloc[first:last], until=t + size / rate)
                 for k, signal in enumerate(channels):
                     events += live.audio(k, signal[at:at + size], t)
                 done = time.perf_counter()

@@ -87,16 +87,23 @@ def test_the_acoustic_features_at_the_decision_are_the_offline_extractions(recor
         features_at(buffer, 0, 1.0)  # long gone from a 10 s buffer
 
 
-def test_the_noise_floor_is_numpys_percentile_of_the_frames_heard():
-    from topicutils.live.voice import _floor
+@pytest.mark.parametrize("size", [1, 7, 50])
+def test_the_noise_floor_is_numpys_percentile_of_the_last_frames_heard(size):
+    """The running percentile equals ``np.nanpercentile`` of the last ``size`` values to
+    the bit, ties, gaps (NaN) and a history with no number in it included."""
+    from topicutils.live.voice import RunningPercentile
 
-    energies = np.random.default_rng(0).normal(-9, 2, size=(3, 500))
-    energies[0, ::3] = np.nan
-    energies[2] = np.nan
-    floors = [_floor(row) for row in energies]
-    with pytest.warns(RuntimeWarning):  # an all-NaN row
-        expected = np.nanpercentile(energies, 10, axis=1)
-    np.testing.assert_array_equal(floors, expected)
+    values = np.round(np.random.default_rng(0).normal(-9, 2, size=400), 1)  # rounded: many ties
+    values[::3] = np.nan
+    values[100:180] = np.nan  # a long gap: longer than the history
+    floor, got, expected = RunningPercentile(size), [], []
+    for k, value in enumerate(values):
+        floor.push(value)
+        got.append(floor.value())
+        window = values[max(0, k + 1 - size):k + 1]
+        expected.append(np.percentile(window[~np.isnan(window)], 10) if (~np.isnan(window)).any() else np.nan)
+    np.testing.assert_array_equal(got, expected)
+    assert np.isnan(got[179]) and not np.isnan(got[-2])  # in the gap; after it (399 is a NaN)
 
 
 def test_the_body_features_at_the_decision_are_the_offline_extractions(recording):
@@ -124,6 +131,18 @@ def test_the_body_features_at_the_decision_are_the_offline_extractions(recording
     assert compared >= len(offline) - 1
     with pytest.raises(ValueError, match="no longer in the buffer"):
         buffer.read(0.0, 1.0)  # long gone from a 10 s buffer
+
+
+def test_body_frames_without_the_joints_the_features_read_are_refused_by_name():
+    from topicutils.live.body import COLUMNS, BodyBuffer
+
+    buffer = BodyBuffer()
+    with pytest.raises(ValueError, match=r"lack the columns \['body_id', 'HAND_LEFT_x'"):
+        buffer.write(pd.DataFrame({"time": [0.0], "PELVIS_x": [0.1]}))
+    frames = pd.DataFrame({c: [0.0] for c in COLUMNS}).assign(tracker=["azure"])
+    with pytest.raises(ValueError, match=r"columns \['tracker'\] that are not numbers"):
+        buffer.write(frames)
+    assert buffer.latest == -np.inf  # nothing was kept
 
 
 @pytest.mark.parametrize("chunk", [0.01, 0.037, 0.1, 0.3])

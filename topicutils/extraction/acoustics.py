@@ -86,6 +86,15 @@ def with_energy(voice: pd.DataFrame, signal: np.ndarray, rate: int, start: float
     energy frame: 20 ms frames every 10 ms, centred on the 10 ms grid). Frames past ``voice``'s have its descriptors
     NaN: so the energy of audio heard after the voice was described (live: the after
     window, at the decision) joins it."""
+    arrays = descriptor_arrays(voice, signal, rate, start, frames)
+    times = arrays.pop("time")
+    return pd.DataFrame(arrays, index=pd.Index(times, name="time"))
+
+
+def descriptor_arrays(voice: pd.DataFrame, signal: np.ndarray, rate: int, start: float = 0.0,
+                      frames: int | None = None) -> dict[str, np.ndarray]:
+    """:func:`with_energy` as arrays by name: ``time`` (the frames' centres) and the
+    descriptors, ``energy`` last; what a live decision computes, without a table."""
     hop = round(rate * FRAME)
     whole = len(signal) // hop - 4  # openSMILE's count: 20 ms frames every 10 ms, the last one to the signal's end
     if frames is None:
@@ -93,58 +102,72 @@ def with_energy(voice: pd.DataFrame, signal: np.ndarray, rate: int, start: float
     elif frames >= len(signal) // hop:
         raise ValueError(f"{frames} frames need {(frames + 1) * hop} samples of audio, not {len(signal)}: "
                          "the energy of a frame is that of the 10 ms from its centre on")
+    columns = dict(zip(voice.columns, voice.to_numpy(dtype=float).T))  # one copy: cheaper than column by column
     if frames > len(voice):
         starts = pd.to_timedelta(np.arange(frames) * round(FRAME * 1e9), unit="ns")
         ends = (starts + pd.Timedelta(20, unit="ms")).to_numpy().copy()
         if frames == whole:
             ends[-1] = pd.Timedelta(round(len(signal) / rate * 1e9), unit="ns").to_timedelta64()
-        index = pd.Index(_centres(starts, pd.TimedeltaIndex(ends), start), name="time")
-        voice = voice.iloc[:-1].set_axis(index[: len(voice) - 1]).reindex(index)  # its last frame ended with its signal
+        times = _centres(starts, pd.TimedeltaIndex(ends), start)
+        kept = max(len(voice) - 1, 0)  # its last frame ended with its signal
+        columns = {name: np.concatenate([values[:kept], np.full(frames - kept, np.nan)])
+                   for name, values in columns.items()}
     else:
-        voice = voice.iloc[:frames]
+        times = voice.index.to_numpy(dtype=float)[:frames]
+        columns = {name: values[:frames] for name, values in columns.items()}
     energy = log_energy(signal, rate)
-    frame = (voice.index.to_numpy() / FRAME).astype(int) - round(start / FRAME)  # as a whole channel's frames are counted
-    return voice.assign(energy=energy[np.clip(frame, 0, len(energy) - 1)])
+    frame = (times / FRAME).astype(int) - round(start / FRAME)  # as a whole channel's frames are counted
+    return {"time": times, **columns, "energy": energy[np.clip(frame, 0, len(energy) - 1)]}
 
 
-def _window(frames: pd.DataFrame, start: float, stop: float) -> pd.DataFrame:
-    times = frames.index.to_numpy()
-    return frames[(times > start) & (times <= stop)]
+def _arrays(frames) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The times and descriptors of a table of :func:`descriptors` (indexed by time) or
+    of the arrays of :func:`descriptor_arrays`."""
+    if isinstance(frames, pd.DataFrame):
+        return frames.index.to_numpy(dtype=float), {name: frames[name].to_numpy(dtype=float) for name in frames.columns}
+    return np.asarray(frames["time"], dtype=float), {name: np.asarray(v, dtype=float) for name, v in frames.items()}
 
 
-def _stats(values: pd.Series) -> dict[str, float]:
-    values = values.dropna()
-    if values.empty:
+def _mean(values: np.ndarray) -> float:
+    values = values[~np.isnan(values)]
+    return float(values.mean()) if len(values) else np.nan
+
+
+def _stats(values: np.ndarray) -> dict[str, float]:
+    values = values[~np.isnan(values)]
+    if not len(values):
         return dict.fromkeys(("mean", "std", "min", "max"), np.nan)
-    return dict(mean=float(values.mean()), std=float(values.std(ddof=0)), min=float(values.min()),
-                max=float(values.max()))
+    return dict(mean=float(values.mean()), std=float(values.std()), min=float(values.min()), max=float(values.max()))
 
 
-def utterance_features(frames: pd.DataFrame, end: float, window: float = WINDOW) -> dict[str, float]:
+def utterance_features(frames, end: float, window: float = WINDOW) -> dict[str, float]:
     """The dataset's acoustic columns (but ``acoustic_duration``) of an utterance ending at
-    ``end`` (seconds), from its speaker's :func:`descriptors`."""
-    before, after = _window(frames, end - window, end), _window(frames, end, end + window)
-    out = {f"acoustic_{name}_before": float(before[name].mean()) if len(before) else np.nan for name in VOICE_QUALITY}
+    ``end`` (seconds), from its speaker's :func:`descriptors` (or :func:`descriptor_arrays`)."""
+    times, columns = _arrays(frames)
+    before, after = (times > end - window) & (times <= end), (times > end) & (times <= end + window)
+    out = {f"acoustic_{name}_before": _mean(columns[name][before]) for name in VOICE_QUALITY}
     for signal, part, side in (("energy", before, "before"), ("pitch", before, "before"), ("energy", after, "after")):
-        out |= {f"acoustic_{signal}_{stat}_{side}": value for stat, value in _stats(part[signal]).items()}
+        out |= {f"acoustic_{signal}_{stat}_{side}": value for stat, value in _stats(columns[signal][part]).items()}
     return out
 
 
-def sample_features(frames: pd.DataFrame, end: float, offsets, width: float = 0.5) -> dict[str, np.ndarray]:
+def sample_features(frames, end: float, offsets, width: float = 0.5) -> dict[str, np.ndarray]:
     """The acoustic signals of the 4 Hz sequences: at each of ``offsets`` (seconds from the
     utterance's end), the statistics of the ``width`` seconds up to that time. Voice
     quality and pitch stop at the end: later samples repeat the last one before it, as
-    the published sequences do."""
+    the published sequences do (``frames`` as :func:`utterance_features` takes them)."""
+    times, columns = _arrays(frames)
     names = [f"acoustic_{v}" for v in VOICE_QUALITY] + [f"acoustic_{s}_{t}" for s in ("energy", "pitch")
                                                         for t in ("mean", "std", "min", "max")]
     out = {name: np.full(len(offsets), np.nan) for name in names}
     for k, offset in enumerate(offsets):
         held = min(offset, 0.0)  # voice and pitch: not past the end
-        voice = _window(frames, end + held - width, end + held)
+        voice = (times > end + held - width) & (times <= end + held)
         for name in VOICE_QUALITY:
-            out[f"acoustic_{name}"][k] = voice[name].mean() if len(voice) else np.nan
-        for stat, value in _stats(voice["pitch"]).items():
+            out[f"acoustic_{name}"][k] = _mean(columns[name][voice])
+        for stat, value in _stats(columns["pitch"][voice]).items():
             out[f"acoustic_pitch_{stat}"][k] = value
-        for stat, value in _stats(_window(frames, end + offset - width, end + offset)["energy"]).items():
+        heard = (times > end + offset - width) & (times <= end + offset)
+        for stat, value in _stats(columns["energy"][heard]).items():
             out[f"acoustic_energy_{stat}"][k] = value
     return out

@@ -114,17 +114,32 @@ _PARTS = {"spine_x": ("SPINE_CHEST", "PELVIS", "x"), "spine_y": ("SPINE_CHEST", 
           **{f"{side}_hand_{a}": (f"HAND_{side.upper()}", "SPINE_CHEST", a) for side in ("left", "right") for a in "xyz"}}
 
 
+#: The joints' coordinates the signals are computed from (columns of :func:`joints_from_export`).
+COORDINATES = tuple(sorted({f"{joint}_{axis}" for joint, base, axis in _PARTS.values()}
+                           | {f"{base}_{axis}" for joint, base, axis in _PARTS.values()}
+                           | {"HEAD_x", "HEAD_z", "NOSE_x", "NOSE_z"}))
+
+
 def participant_signals(joints: pd.DataFrame, body_ids: dict[int, int], speaker_of, robot=(0.0, 0.0, 0.3),
                         tolerance: float = 20.0) -> pd.DataFrame:
     """Per frame and participant: the position signals and ``head_to_robot`` (0 robot,
     1 the other role, −1 elsewhere), given ``speaker_of(times) -> speaker per frame``
     (−1 where nobody speaks: then everyone's "other" is every other participant)."""
-    frames = joints[joints["body_id"].isin(list(body_ids))].sort_values("time")
-    used = sorted({f"{joint}_{axis}" for joint, base, axis in _PARTS.values()}
-                  | {f"{base}_{axis}" for joint, base, axis in _PARTS.values()} | {"HEAD_x", "HEAD_z", "NOSE_x", "NOSE_z"})
-    column = dict(zip(used, frames[used].to_numpy(dtype=float).T))  # one copy, then numpy: a live decision reads this
-    times = frames["time"].to_numpy()
-    me = np.array([body_ids[b] for b in frames["body_id"].to_numpy()], dtype=int)
+    columns = {name: joints[name].to_numpy(dtype=float) for name in ("time", "body_id", *COORDINATES)}
+    return pd.DataFrame(signal_arrays(columns, body_ids, speaker_of, robot, tolerance))
+
+
+def signal_arrays(columns, body_ids: dict[int, int], speaker_of, robot=(0.0, 0.0, 0.3),
+                  tolerance: float = 20.0) -> dict[str, np.ndarray]:
+    """:func:`participant_signals` of joints given as arrays (``columns``: ``time``,
+    ``body_id`` and the :data:`COORDINATES`, one value per row), as arrays by name: what a
+    live decision computes, without a table."""
+    times, bodies = np.asarray(columns["time"], dtype=float), np.asarray(columns["body_id"])
+    keep = np.flatnonzero(np.isin(bodies, list(body_ids)))
+    order = keep[np.argsort(times[keep], kind="stable")]
+    column = {name: np.asarray(columns[name], dtype=float)[order] for name in COORDINATES}
+    times, ids = times[order], np.array(sorted(body_ids))
+    me = np.array([body_ids[i] for i in ids], dtype=int)[np.searchsorted(ids, bodies[order])]
     out = {"time": times, "participant": me}
     for name, (joint, base, axis) in _PARTS.items():
         out[name] = column[f"{joint}_{axis}"] - column[f"{base}_{axis}"]
@@ -132,7 +147,7 @@ def participant_signals(joints: pd.DataFrame, body_ids: dict[int, int], speaker_
     facing = _facing(column)
     at_robot = _looks_at(head, facing, np.array([robot[0], robot[2]]), tolerance)
     # where each other participant's head is, at the same time (nearest frame of theirs)
-    others_at = np.zeros(len(frames), dtype=bool)
+    others_at = np.zeros(len(times), dtype=bool)
     speakers = np.asarray(speaker_of(times))
     for other in sorted(set(body_ids.values())):
         theirs = me == other
@@ -143,8 +158,14 @@ def participant_signals(joints: pd.DataFrame, body_ids: dict[int, int], speaker_
         relevant = (me != other) & ((speakers == -1) | (me == speakers) | (other == speakers))
         others_at |= relevant & _looks_at(head, facing, target, tolerance)
     out["head_to_robot"] = np.where(at_robot, 0.0, np.where(others_at, 1.0, -1.0))
-    return pd.DataFrame(out)
+    return out
 
+
+def _arrays(signals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, participants and the :data:`SIGNALS` (frames × signals) of a table of
+    :func:`participant_signals` or the arrays of :func:`signal_arrays`."""
+    values = np.column_stack([np.asarray(signals[name], dtype=float) for name in SIGNALS])
+    return np.asarray(signals["time"], dtype=float), np.asarray(signals["participant"]), values
 
 
 def _window_values(values: np.ndarray) -> np.ndarray:
@@ -160,11 +181,11 @@ def _window_values(values: np.ndarray) -> np.ndarray:
     return np.concatenate([means, steps])
 
 
-def _role_values(signals: pd.DataFrame, speaker: int, start: float, stop: float) -> dict[str, dict[str, float]]:
-    times = signals["time"].to_numpy()
+def _role_values(signals, speaker: int, start: float, stop: float) -> dict[str, float]:
+    """The window's values per role (``signals``: :func:`_arrays`), by the dataset's names but the side."""
+    times, people, values = signals
     inside = (times > start) & (times <= stop)
-    people = signals["participant"].to_numpy()[inside]
-    values = signals[list(SIGNALS)].to_numpy(dtype=float)[inside]
+    people, values = people[inside], values[inside]
     names = [f"kinect_{signal}{'_grad' if grad else ''}" for grad in (False, True) for signal in SIGNALS]
     out = {}
     for role, who in (("speaker", people == speaker), ("listeners", people != speaker)):
@@ -177,18 +198,20 @@ def _role_values(signals: pd.DataFrame, speaker: int, start: float, stop: float)
     return out
 
 
-def utterance_features(signals: pd.DataFrame, speaker: int, end: float, window: float = 2.0) -> dict[str, float]:
-    """The dataset's 72 Kinect columns of an utterance of ``speaker`` ending at ``end``."""
-    out = {}
+def utterance_features(signals, speaker: int, end: float, window: float = 2.0) -> dict[str, float]:
+    """The dataset's 72 Kinect columns of an utterance of ``speaker`` ending at ``end``
+    (``signals``: :func:`participant_signals`' table, or :func:`signal_arrays`' arrays)."""
+    arrays, out = _arrays(signals), {}
     for side, (start, stop) in (("before", (end - window, end)), ("after", (end, end + window))):
-        out |= {f"{name}_{side}": value for name, value in _role_values(signals, speaker, start, stop).items()}
+        out |= {f"{name}_{side}": value for name, value in _role_values(arrays, speaker, start, stop).items()}
     return out
 
 
-def sample_features(signals: pd.DataFrame, speaker: int, end: float, offsets, width: float = 0.5) -> dict[str, np.ndarray]:
+def sample_features(signals, speaker: int, end: float, offsets, width: float = 0.5) -> dict[str, np.ndarray]:
     """The Kinect signals of the 4 Hz sequences: at each of ``offsets``, the values of the
-    ``width`` seconds up to that time."""
-    samples = [_role_values(signals, speaker, end + o - width, end + o) for o in offsets]
+    ``width`` seconds up to that time (``signals`` as :func:`utterance_features` takes them)."""
+    arrays = _arrays(signals)
+    samples = [_role_values(arrays, speaker, end + o - width, end + o) for o in offsets]
     return {name: np.array([s[name] for s in samples]) for name in samples[0]}
 
 

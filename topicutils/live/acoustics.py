@@ -120,5 +120,5 @@ def features_at(buffer: AudioBuffer, speaker: int, end: float, delay: float = 2.
     if voice is None:
         voice = voice_at(buffer, speaker, end, window, lead)
     signal = buffer.read(speaker, start, end + delay + LOOKAHEAD)
-    frames = acoustics.with_energy(voice, signal, buffer.rate, start, frames=round((end + delay - start) / FRAME))
+    frames = acoustics.descriptor_arrays(voice, signal, buffer.rate, start, frames=round((end + delay - start) / FRAME))
     return acoustics.utterance_features(frames, end, window)

@@ -24,23 +24,43 @@ from topicutils.extraction import body
 LEAD = 0.5
 #: How many batches of frames :class:`BodyBuffer` keeps apart before it joins them into one.
 JOIN_EVERY = 32
+#: The columns :class:`BodyBuffer` keeps of the frames it is given: what the features read.
+COLUMNS = ("time", "body_id", *body.COORDINATES)
 
 
 class BodyBuffer:
     """The last ``seconds`` of body-tracking frames: rows of
-    :func:`topicutils.extraction.body.joints_from_export` (``time``, ``body_id``, the joints).
-    They are kept as the batches they came in, every :data:`JOIN_EVERY` of them joined
-    into one, and a joined batch is let go once all its frames are older than ``seconds``
-    before the newest: a write costs the same however full the buffer is, and a read
-    joins a few tables, not one per chunk of audio. ``complete``: the time before which
-    every frame has come, as the tracker says (:meth:`write`'s ``until``), or −inf."""
+    :func:`topicutils.extraction.body.joints_from_export` (``time``, ``body_id``, the joints),
+    kept as arrays of the :data:`COLUMNS` the features read. They are kept as the batches
+    they came in, every :data:`JOIN_EVERY` of them joined into one, and a joined batch is
+    let go once all its frames are older than ``seconds`` before the newest: a write costs
+    the same however full the buffer is, and a read joins a few arrays, not one per chunk
+    of audio. ``complete``: the time before which every frame has come, as the tracker
+    says (:meth:`write`'s ``until``), or −inf."""
 
     def __init__(self, seconds: float = 30.0):
         self.seconds = seconds
-        self._parts: deque[tuple[float, float, pd.DataFrame]] = deque()  # (first, last time, frames)
+        self._parts: deque[tuple[float, float, np.ndarray]] = deque()  # (first, last time, rows × COLUMNS)
         self.latest = -np.inf  # the newest frame's time
         self.complete = -np.inf
         self._unjoined = 0  # batches at the end, as they came
+        self._columns, self._where = None, None  # the last table's columns, and where COLUMNS are in them
+
+    def _rows(self, frames: pd.DataFrame) -> np.ndarray:
+        """The frames' :data:`COLUMNS` as one array (rows: frames)."""
+        if not frames.columns.equals(self._columns):  # a source's frames share one set of columns, mostly
+            where = frames.columns.get_indexer(list(COLUMNS))
+            if (where < 0).any():
+                missing = [c for c, w in zip(COLUMNS, where) if w < 0]
+                raise ValueError(f"body frames lack the columns {missing}: give the rows of "
+                                 "topicutils.extraction.body.joints_from_export")
+            self._columns, self._where = frames.columns, where
+        try:
+            return frames.to_numpy(dtype=float)[:, self._where]
+        except (TypeError, ValueError):
+            wrong = [c for c in frames.columns if not pd.api.types.is_numeric_dtype(frames[c])]
+            raise ValueError(f"body frames with columns {wrong} that are not numbers: give only the rows' "
+                             "time, body_id and joints") from None
 
     def write(self, frames: pd.DataFrame, until: float | None = None) -> None:
         """Add frames (any order within them; the buffer keeps them by time). ``until``:
@@ -49,15 +69,16 @@ class BodyBuffer:
         if until is not None:
             self.complete = max(self.complete, float(until))
         if len(frames):
-            times = frames["time"]
-            self._parts.append((float(times.min()), float(times.max()), frames))
-            self.latest = max(self.latest, float(times.max()))
+            rows = self._rows(frames)
+            first, last = float(rows[:, 0].min()), float(rows[:, 0].max())
+            self._parts.append((first, last, rows))
+            self.latest = max(self.latest, last)
             while self._parts and self._parts[0][1] <= self.latest - self.seconds:
                 self._parts.popleft()
             self._unjoined = min(self._unjoined + 1, len(self._parts))  # those let go were the oldest
             if self._unjoined == JOIN_EVERY:  # the latest batches, as one
                 recent = [self._parts.pop() for _ in range(JOIN_EVERY)][::-1]
-                joined = pd.concat([part for _, _, part in recent], ignore_index=True)
+                joined = np.concatenate([part for _, _, part in recent])
                 self._parts.append((min(first for first, _, _ in recent), max(last for _, last, _ in recent), joined))
                 self._unjoined = 0
 
@@ -66,22 +87,17 @@ class BodyBuffer:
         order of time), or the tracker has said so (:meth:`write`'s ``until``)."""
         return self.latest > time or self.complete > time
 
-    def read(self, start: float, stop: float) -> pd.DataFrame:
-        """The frames from ``start`` to ``stop`` (seconds), by time; an error if the buffer
-        no longer reaches back to ``start``."""
+    def read(self, start: float, stop: float) -> dict[str, np.ndarray]:
+        """The frames from ``start`` to ``stop`` (seconds), by time, as an array per
+        column of :data:`COLUMNS`; an error if the buffer no longer reaches back to ``start``."""
         if self.latest - self.seconds > start:
             raise ValueError(f"the body frames from {start:.2f} s are no longer in the buffer (it keeps "
                              f"{self.seconds:g} s back from {self.latest:.2f} s): the decision comes too late")
-        parts = [frames if start <= first and last <= stop else _between(frames, start, stop)
-                 for first, last, frames in self._parts if first <= stop and last >= start]
-        if not parts:
-            return pd.DataFrame(columns=["time"])
-        return pd.concat(parts, ignore_index=True).sort_values("time", kind="mergesort")
-
-
-def _between(frames: pd.DataFrame, start: float, stop: float) -> pd.DataFrame:
-    times = frames["time"].to_numpy()
-    return frames[(times >= start) & (times <= stop)]
+        parts = [rows if start <= first and last <= stop else rows[(rows[:, 0] >= start) & (rows[:, 0] <= stop)]
+                 for first, last, rows in self._parts if first <= stop and last >= start]
+        rows = np.concatenate(parts) if parts else np.empty((0, len(COLUMNS)))
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        return dict(zip(COLUMNS, rows.T))
 
 
 def frames_with(joints: pd.DataFrame, at: int, size: int, rate: int) -> pd.DataFrame:
@@ -112,5 +128,5 @@ def features_at(buffer: BodyBuffer, body_ids: dict[int, int], speaker_of, speake
     """The dataset's 72 Kinect columns of an utterance of ``speaker`` ending at ``end``, at
     its decision ``delay`` seconds later (the after window as far as ``delay``)."""
     frames = buffer.read(end - window - lead, end + delay)
-    signals = body.participant_signals(frames, body_ids, speaker_of, robot)
+    signals = body.signal_arrays(frames, body_ids, speaker_of, robot)
     return body.utterance_features(signals, speaker, end, window)

@@ -276,7 +276,7 @@ class LiveModerator:
             if utterance.speaker in self._unheard(window, due + live_acoustics.LOOKAHEAD):
                 events.append(self._error(due, where, f"channel {utterance.speaker}'s audio has a gap in the "
                                                       "utterance's window: not decided"))
-            elif self.needs_body and not len(self.body_buffer.read(utterance.end - WINDOW, due)):
+            elif self.needs_body and not len(self.body_buffer.read(utterance.end - WINDOW, due)["time"]):
                 events.append(self._error(due, where, "no body frames in the utterance's window: not decided"))
             else:
                 try:

@@ -23,12 +23,44 @@ import numpy as np
 from topicutils.extraction.voice import ENERGY_FLOOR, FRAME, MIN_SILENCE
 
 
-def _floor(energies: np.ndarray) -> float:
-    """The noise floor of one channel's frames so far: the 10th percentile of those heard
-    (NaN marks frames not yet had or not heard); NaN if none was. ``np.nanpercentile``
-    gives the same, several times slower on a stream's many refreshes."""
-    heard = energies[~np.isnan(energies)]
-    return float(np.percentile(heard, 10)) if len(heard) else np.nan
+class RunningPercentile:
+    """A percentile of the last ``size`` values pushed (NaN values are not counted, as
+    :func:`numpy.nanpercentile` leaves them out), kept sorted as they come and go: a push
+    and a read cost a few microseconds, where ``np.percentile`` of a 5-minute history of
+    frames partitions 30,000 of them at every read. The value is numpy's (its default, linear
+    interpolation, Hyndman and Fan's type 7), to the last bit."""
+
+    def __init__(self, size: int, q: float = 10.0):
+        from sortedcontainers import SortedList
+
+        self.size, self.q = int(size), float(q)
+        self._ring = np.full(self.size, np.nan)
+        self._sorted = SortedList()
+        self._pushed = 0
+
+    def push(self, value: float) -> None:
+        """Add the newest value; the oldest leaves once ``size`` have come."""
+        slot = self._pushed % self.size
+        leaving = self._ring[slot]
+        if leaving == leaving:  # not NaN
+            self._sorted.remove(leaving)
+        value = float(value)
+        self._ring[slot] = value
+        if value == value:
+            self._sorted.add(value)
+        self._pushed += 1
+
+    def value(self) -> float:
+        """The percentile of the values held (NaN if none is a number)."""
+        n = len(self._sorted)
+        if not n:
+            return np.nan
+        at = (n - 1) * (self.q / 100)  # numpy's virtual index and its weight, in the same float steps
+        below = int(np.floor(at))
+        above = min(below + 1, n - 1)
+        weight = at - below
+        a, b = self._sorted[below], self._sorted[above]
+        return b - (b - a) * (1 - weight) if weight >= 0.5 else a + (b - a) * weight
 
 
 @dataclass(frozen=True)
@@ -60,7 +92,7 @@ class StreamingVoiceActivity:
         self._refresh = max(round(refresh / frame), 1)
         self._leftover = [np.zeros(0) for _ in range(n_channels)]
         self._energies = [deque() for _ in range(n_channels)]  # per channel, the frames not yet decided
-        self._ring = np.full((n_channels, self._history), np.nan)  # the frames so far, for the floor
+        self._floors = [RunningPercentile(self._history) for _ in range(n_channels)]  # the frames so far
         self._floor = np.full(n_channels, np.nan)
         self._decided = 0  # frames decided so far, per channel alike
         self._origin: float | None = None
@@ -112,9 +144,10 @@ class StreamingVoiceActivity:
 
     def _frame(self, energy: np.ndarray) -> list[Utterance]:
         k = self._decided
-        self._ring[:, k % self._history] = energy
+        for floor, value in zip(self._floors, energy.tolist()):
+            floor.push(value)
         if k % self._refresh == 0 or k < self._refresh:
-            self._floor = np.array([_floor(row) for row in self._ring])
+            self._floor = np.array([floor.value() for floor in self._floors])
         voiced = energy > self._floor + self.margin
         loudest = np.where(voiced, energy, -np.inf).max()
         voiced &= energy >= loudest - self.overlap
