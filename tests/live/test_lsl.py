@@ -105,7 +105,7 @@ def test_the_live_command_reads_lsl_into_the_folders_decisions_and_sends_them_ev
     # stamped with the LSL time it was due, to within the time correction's updates as the stream goes (µs here)
     np.testing.assert_allclose(stamps - stamps[0], due - due[0], atol=1e-4)
     assert main(["live", "--model", str(saved), "--source", str(tmp_path)]) == 2  # in this process: no second start
-    assert "needs its .wav files" in capsys.readouterr().err
+    assert "no .wav file" in capsys.readouterr().err
 
 
 def test_a_stream_not_there_or_not_laid_out_as_stated_is_named(saved, capsys):

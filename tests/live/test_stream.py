@@ -202,4 +202,4 @@ def test_with_onnx_runtime_the_stream_decides_as_with_scikit_learn(recording, mo
     used = []
     monkeypatch.setattr(Moderator, "use_onnx", lambda self: used.append(self.backend))
     assert main(["live", "--model", str(tmp_path / "m.skops"), "--source", str(tmp_path), "--onnx"]) == 2
-    assert used == ["sklearn"] and "needs its .wav files" in capsys.readouterr().err  # --onnx reaches the moderator
+    assert used == ["sklearn"] and "no .wav file" in capsys.readouterr().err  # --onnx reaches the moderator

@@ -24,6 +24,7 @@ the camera's coordinates) and ``annotations`` (one label per utterance).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -104,9 +105,39 @@ def write_session(table: pd.DataFrame, entries: list[dict], out_dir, session: st
     return csv, sequences
 
 
-def extract_folder(folder, out_dir, session: str | None = None, **options) -> tuple[Path, Path]:
-    """Extract a recording folder (see the module's docstring) into the dataset folder
-    ``out_dir`` as session ``session`` (default: the folder's name)."""
+#: The keys a recording folder's ``session.json`` may hold (see the module's docstring).
+SESSION_KEYS = ("recording_start", "topic_starts", "body_ids", "robot", "annotations")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording folder, read (:func:`read_recording`): its channels (one per
+    participant, as floats in [−1, 1]) and sample rate, its body-tracking frames
+    (:func:`topicutils.extraction.body.read_body_tracking`) and its ``session.json``
+    (empty where it has none)."""
+
+    folder: Path
+    channels: np.ndarray
+    rate: int
+    joints: pd.DataFrame
+    meta: dict
+
+    def body_ids(self) -> dict[int, int]:
+        """Body id → participant: ``session.json``'s, or :func:`topicutils.extraction.body.match_bodies`'."""
+        given = self.meta.get("body_ids")
+        if given:
+            return {int(body_id): int(participant) for body_id, participant in given.items()}
+        return body.match_bodies(self.joints, len(self.channels))
+
+    @property
+    def robot(self) -> tuple[float, float, float]:
+        """Where the robot stands, in the camera's coordinates (metres)."""
+        return tuple(self.meta.get("robot", (0.0, 0.0, 0.3)))
+
+
+def read_recording(folder) -> Recording:
+    """Read a recording folder (see the module's docstring), with an error that names
+    what it lacks."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: no such folder")
@@ -116,12 +147,18 @@ def extract_folder(folder, out_dir, session: str | None = None, **options) -> tu
     if not (folder / "body.json").is_file():
         raise RecordingError(f"{folder}: no body.json (the Azure Kinect Body Tracking SDK's export)")
     meta = json.loads((folder / "session.json").read_text()) if (folder / "session.json").is_file() else {}
-    unknown = set(meta) - {"recording_start", "topic_starts", "body_ids", "robot", "annotations"}
+    unknown = set(meta) - set(SESSION_KEYS)
     if unknown:
         raise RecordingError(f"{folder / 'session.json'}: unknown keys {sorted(unknown)}")
-    session = session or folder.name
-    new_session_files(out_dir, session)  # before the work, not after it
     channels, rate = read_channels(waves)
-    joints = body.read_body_tracking(folder / "body.json")
-    table, entries = extract_session(channels, rate, joints, **meta, **options)
+    return Recording(folder, channels, rate, body.read_body_tracking(folder / "body.json"), meta)
+
+
+def extract_folder(folder, out_dir, session: str | None = None, **options) -> tuple[Path, Path]:
+    """Extract a recording folder (see the module's docstring) into the dataset folder
+    ``out_dir`` as session ``session`` (default: the folder's name)."""
+    session = session or Path(folder).name
+    new_session_files(out_dir, session)  # before the recordings are read, not after the work
+    recording = read_recording(folder)
+    table, entries = extract_session(recording.channels, recording.rate, recording.joints, **recording.meta, **options)
     return write_session(table, entries, out_dir, session)

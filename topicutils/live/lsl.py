@@ -34,9 +34,7 @@ waiting until they come again (the moderator reports the decisions they were mis
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -203,13 +201,11 @@ def play_folder(folder, audio: str = "topicutils-audio", body_stream: str = "top
     seconds, at the recording's pace or (``realtime=False``) as fast as the readers take
     it, once both streams have a reader (waiting up to ``wait`` seconds). It returns when
     the audio's reader has gone."""
-    from topicutils.extraction.voice import read_channels
+    from topicutils.extraction.extract import read_recording
 
-    pylsl, folder = _pylsl(), Path(folder)
-    channels, rate = read_channels(sorted(folder.glob("*.wav")))
-    joints = body.read_body_tracking(folder / "body.json")
-    meta = json.loads((folder / "session.json").read_text()) if (folder / "session.json").is_file() else {}
-    ids = meta.get("body_ids") or body.match_bodies(joints, len(channels))
+    pylsl, recording = _pylsl(), read_recording(folder)
+    folder, channels, rate, joints, ids = (recording.folder, recording.channels, recording.rate, recording.joints,
+                                           recording.body_ids())
     audio_info = pylsl.StreamInfo(audio, AUDIO_TYPE, len(channels), rate, pylsl.cf_float32, f"{folder.name}-audio")
     body_info = pylsl.StreamInfo(body_stream, BODY_TYPE, len(BODY_CHANNELS), 30.0, pylsl.cf_double64,
                                  f"{folder.name}-body")

@@ -48,7 +48,6 @@ import json
 import time
 from collections import deque
 from contextlib import ExitStack
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -265,15 +264,14 @@ def play_folder(folder, url: str, voices=None, *, chunk: float = 0.1, realtime: 
     recording's pace or (``realtime=False``) as fast as it goes. ``origin``: the ROS time
     of the recording's start (default: one chunk before now, so that the first chunk is sent
     as it ends, as a microphone's driver sends it). Returns the voices."""
-    from topicutils.extraction.voice import read_channels
+    from topicutils.extraction.extract import read_recording
     from topicutils.live.body import frames_with
 
-    folder = Path(folder)
-    channels, rate = read_channels(sorted(folder.glob("*.wav")))
-    joints = body.read_body_tracking(folder / "body.json")
+    recording = read_recording(folder)
+    channels, rate, joints = recording.channels, recording.rate, recording.joints
     voices = list(voices or [f"p{k}" for k in range(len(channels))])
     if len(voices) != len(channels):
-        raise RecordingError(f"{folder}: {len(channels)} recordings, but {len(voices)} voices given")
+        raise RecordingError(f"{recording.folder}: {len(channels)} recordings, but {len(voices)} voices given")
     start = time.time() - chunk if origin is None else origin
     began = time.monotonic()
     size = max(int(chunk * rate), 1)

@@ -57,7 +57,6 @@ import numpy as np
 import pandas as pd
 
 from topicutils.data.state import DECISION_DELAY
-from topicutils.extraction import body
 from topicutils.extraction.acoustics import WINDOW, extractor
 from topicutils.live import acoustics as live_acoustics
 from topicutils.live import body as live_body
@@ -325,25 +324,16 @@ class LiveModerator:
 
 
 def open_folder(folder, moderator: Moderator) -> tuple[LiveModerator, np.ndarray, int, pd.DataFrame]:
-    """A recording folder (as :func:`topicutils.extraction.extract.extract_folder` reads it)
-    made ready to play as a live stream: a :class:`LiveModerator` of ``moderator`` for its
+    """A recording folder (:func:`topicutils.extraction.extract.read_recording`) made ready
+    to play as a live stream: a :class:`LiveModerator` of ``moderator`` for its
     participants, and its channels, sample rate and body frames."""
-    import json
-    from pathlib import Path
+    from topicutils.extraction.extract import read_recording
 
-    from topicutils.extraction.voice import RecordingError, read_channels
-
-    folder = Path(folder)
-    waves = [folder / "audio.wav"] if (folder / "audio.wav").is_file() else sorted(folder.glob("*.wav"))
-    if not waves or not (folder / "body.json").is_file():
-        raise RecordingError(f"{folder}: a live source needs its .wav files and body.json (see `extract`)")
-    meta = json.loads((folder / "session.json").read_text()) if (folder / "session.json").is_file() else {}
-    channels, rate = read_channels(waves)
-    joints = body.read_body_tracking(folder / "body.json")
-    ids = meta.get("body_ids") or body.match_bodies(joints, len(channels))
-    live = LiveModerator(moderator, [f"{folder.name}/{k}" for k in range(len(channels))], rate, ids,
-                         robot=tuple(meta.get("robot", (0.0, 0.0, 0.3))))
-    return live, channels, rate, joints
+    recording = read_recording(folder)
+    name = recording.folder.name
+    live = LiveModerator(moderator, [f"{name}/{k}" for k in range(len(recording.channels))], recording.rate,
+                         recording.body_ids(), robot=recording.robot)
+    return live, recording.channels, recording.rate, recording.joints
 
 
 def play(live: LiveModerator, channels: np.ndarray, rate: int, joints: pd.DataFrame, chunk: float = 0.1,
