@@ -29,8 +29,9 @@ The record has one entry per pass, with the commit:
   It holds the wait for the chunk that brings the audio to
   :data:`topicutils.live.acoustics.LOOKAHEAD` past the due time, which a smaller chunk
   shortens, and the call itself: ``decision_ms``, the
-  wall time of each call that made a decision, and ``ended_ms``, of each call that heard
-  an utterance end (it hands the utterance to openSMILE's thread).
+  wall time of each call that made a decision, ``late_ms``, how long after its audio
+  was due that call began (the earlier chunks' calls still running), and ``ended_ms``,
+  of each call that heard an utterance end (it hands the utterance to openSMILE's thread).
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ def stream(moderator, folder: Path, minutes: float, chunk: float, realtime: bool
     pieces = [(at, np.searchsorted(times, at / rate), np.searchsorted(times, (at + size) / rate)) for at in starts]
     assert all(frames_with(joints, at, size, rate).index.equals(joints.index[first:last]) for at, first, last in pieces)
     per_pass = len(pieces) * size / rate
-    calls, ended, latencies, kinds, memory = [], [], [], {}, []
+    calls, late, ended, latencies, kinds, memory = [], [], [], [], {}, []
     next_sample, began = 0.0, time.perf_counter()
     with tqdm(total=round(total), unit="s", desc=f"stream, {chunk * 1000:.0f} ms chunks") as bar:
         for n in range(int(np.ceil(total / per_pass))):
@@ -110,6 +111,7 @@ def stream(moderator, folder: Path, minutes: float, chunk: float, realtime: bool
                 decisions = [e for e in events if e.kind == "decision"]
                 if decisions:
                     calls.append((done - started) * 1000)
+                    late.append((started - began - t - chunk) * 1000)
                     latencies += [(done - began - e.due) * 1000 for e in decisions]
                 if any(e.kind == "utterance_ended" for e in events):
                     ended.append((done - started) * 1000)
@@ -124,7 +126,7 @@ def stream(moderator, folder: Path, minutes: float, chunk: float, realtime: bool
               "stream_seconds": round(total, 1), "events": kinds}
     if realtime:
         return report | {"latency_ms": _percentiles(latencies), "decision_ms": _percentiles(calls),
-                         "ended_ms": _percentiles(ended)}
+                         "late_ms": _percentiles(late), "ended_ms": _percentiles(ended)}
     return report | {"wall_seconds": round(wall, 1), "real_time_factor": round(total / wall, 1), "rss_mb": memory}
 
 
