@@ -93,7 +93,7 @@ class StreamingVoiceActivity:
         self._leftover = [np.zeros(0) for _ in range(n_channels)]
         self._energies = [deque() for _ in range(n_channels)]  # per channel, the frames not yet decided
         self._floors = [RunningPercentile(self._history) for _ in range(n_channels)]  # the frames so far
-        self._floor = np.full(n_channels, np.nan)
+        self._floor = [np.nan] * n_channels
         self._decided = 0  # frames decided so far, per channel alike
         self._origin: float | None = None
         self._runs: list[list[int] | None] = [None] * n_channels  # per channel: [first, last] voiced frame
@@ -138,19 +138,20 @@ class StreamingVoiceActivity:
         ready = min(len(e) for e in self._energies)
         ended = []
         for _ in range(ready):
-            energy = np.array([e.popleft() for e in self._energies])
-            ended += self._frame(energy)
+            ended += self._frame([e.popleft() for e in self._energies])
         return ended
 
-    def _frame(self, energy: np.ndarray) -> list[Utterance]:
+    def _frame(self, energy: list[float]) -> list[Utterance]:
+        """Decide one frame, every channel's log energy in it given (Python floats: three
+        channels' rules cost less so than as arrays, 100 times a second)."""
         k = self._decided
-        for floor, value in zip(self._floors, energy.tolist()):
+        for floor, value in zip(self._floors, energy):
             floor.push(value)
         if k % self._refresh == 0 or k < self._refresh:
-            self._floor = np.array([floor.value() for floor in self._floors])
-        voiced = energy > self._floor + self.margin
-        loudest = np.where(voiced, energy, -np.inf).max()
-        voiced &= energy >= loudest - self.overlap
+            self._floor = [floor.value() for floor in self._floors]
+        voiced = [e > f + self.margin for e, f in zip(energy, self._floor)]  # NaN, unheard or no floor yet: not
+        loudest = max((e for e, v in zip(energy, voiced) if v), default=-np.inf)
+        voiced = [v and e >= loudest - self.overlap for e, v in zip(energy, voiced)]
         self._decided += 1
         ended = []
         for speaker in range(self.n_channels):
