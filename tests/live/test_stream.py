@@ -126,8 +126,9 @@ def test_told_that_every_frame_is_in_a_decision_waits_for_the_audio_alone(record
     events = [e for chunk, _ in play(live, channels, rate, joints, chunk=0.01) for e in chunk] + live.close()
     pd.testing.assert_frame_equal(_said(events), said)  # each chunk's frames said to be all up to its end
     decisions = [e for e in events if e.kind == "decision"]
+    # in the very chunk that brings the audio to LOOKAHEAD past the due time (ends and chunks on one 10 ms grid),
     # the audio's chunk, no frame's: untold, some of these wait longer (test_every_chunk_size_gives_the_same_decisions)
-    assert all(0 <= e.made - e.due <= 0.01 + LOOKAHEAD + 1e-9 for e in decisions)
+    assert all(abs(e.made - e.due - LOOKAHEAD) < 1e-9 for e in decisions)
 
 
 def test_body_frames_missing_for_a_while_give_errors_not_decisions(recording, moderator, piece):

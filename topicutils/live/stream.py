@@ -259,8 +259,8 @@ class LiveModerator:
         while self._pending:
             utterance, speech, voice = self._pending[0]
             due = utterance.end + self.delay
-            if self.now < due + live_acoustics.LOOKAHEAD:
-                break
+            if self._samples.min() < round((due + live_acoustics.LOOKAHEAD) * self.voice.rate):
+                break  # its audio is not all in (counted in samples, as the buffer reads it: no float's last bit waits a chunk)
             if self.needs_body and not self.body_buffer.reaches(due):
                 if self.now < due + BODY_PATIENCE:
                     break
