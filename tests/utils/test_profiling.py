@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import subprocess
 import time
 
 import pytest
@@ -12,6 +13,7 @@ from topicutils.utils.profiling import (
     BusyTimeline,
     busy_share,
     cpu_ticks,
+    git_commit,
     read_spans,
     stolen_share,
     summarise,
@@ -85,3 +87,20 @@ def test_peak_memory_sums_the_descendants_it_saw():
     with PeakMemory(every=0.05) as idle:
         pass
     assert idle.rss == 0
+
+
+def test_a_commit_is_dirty_when_its_code_changed_not_when_a_record_was_written(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+    (tmp_path / "benchmarks" / "results").mkdir(parents=True)
+    (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "benchmarks" / "results" / "record.json").write_text("{}\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "first")
+    clean = git_commit(tmp_path)
+    assert len(clean) == 40 and not clean.endswith("+dirty")
+    (tmp_path / "benchmarks" / "results" / "record.json").write_text('{"seconds": 1}\n')  # a benchmark's record
+    assert git_commit(tmp_path) == clean
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_commit(tmp_path) == clean + "+dirty"

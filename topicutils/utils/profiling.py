@@ -42,11 +42,13 @@ def timed(kind: str, **labels):
 
 def git_commit(root: str | os.PathLike) -> str:
     """The commit of the code in ``root``, marked ``+dirty`` when tracked files have changes,
-    so that a measurement names the code it measured."""
+    so that a measurement names the code it measured. The records in ``benchmarks/results/``
+    are not code: a benchmark that wrote one before this one leaves the code clean."""
     def git(*args) -> str:
         return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
     commit = git("rev-parse", "HEAD") or "unknown"
-    return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+    changed = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)benchmarks/results")
+    return commit + ("+dirty" if changed else "")
 
 
 def provenance(root: str | os.PathLike) -> dict:
