@@ -3,6 +3,11 @@ caching, and what the fitted pieces were allowed to see."""
 
 from __future__ import annotations
 
+import gc
+import pickle
+import tracemalloc
+from functools import partial
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -160,6 +165,47 @@ def test_searched_networks_leave_the_process_for_the_disk_once_their_cells_are_c
     np.testing.assert_allclose(scores, rows["scores"], atol=1e-6)  # the very models that were scored
     scaler = fitted.members[0].named_steps["scale"]  # kept without the rows it read at fit: step 2's many
     assert scaler.context is None and scaler.unseen_rows is None
+
+
+def _kept_after_fitting(runner_of, splits) -> int:
+    """Bytes of Python and NumPy memory (tracemalloc) a new runner still holds once the
+    forests of ``splits`` were asked of it, one at a time, and let go by their caller."""
+    gc.collect()
+    before = tracemalloc.get_traced_memory()[0]
+    runner = runner_of()
+    for split in splits:
+        members = runner.fitted(Cell("all", split, "RF-cw"), "three_class").members
+        del members
+    gc.collect()
+    kept = tracemalloc.get_traced_memory()[0] - before
+    del runner
+    return kept
+
+
+def test_a_fitted_model_is_read_back_from_the_disk_not_held_by_the_runner(monkeypatch):
+    table = synthetic_utterances(signal=3.0)
+    forest = {"RF-cw": {"n_estimators": [30], "max_depth": [None]}}
+    runner_of = partial(_runner, table, grids=forest)
+    runner = runner_of()  # fits both forests and writes them to the disk, outside the trace
+    first = [runner.fitted(Cell("all", split, "RF-cw"), "three_class").members for split in (0, 1)][1]
+    view, X, _ = runner.task_data("all", 1, "three_class", runner.columns("all"))
+    rows = X.iloc[view.evaluate["test"]]
+    one, scores = len(pickle.dumps(first)), ensemble_scores(first, rows, task("three_class").classes)
+    del first
+    tracemalloc.start()
+    try:
+        growth = _kept_after_fitting(runner_of, [0, 1]) - _kept_after_fitting(runner_of, [0])
+    finally:
+        tracemalloc.stop()
+    # explaining every held-out session's model (chapter 12's SHAP) asks for one at a time; a runner that
+    # kept each in memory held them all (chapter 12's 26 forests of five fold models, up to 50 MB each)
+    assert growth < 0.2 * one, f"{growth / 1e6:.2f} MB more kept for one more model of {one / 1e6:.2f} MB"
+    monkeypatch.setattr(ExperimentRunner, "_fit", lambda *args: pytest.fail("fitted again"))
+    again = runner.fitted(Cell("all", 1, "RF-cw"), "three_class").members  # from the disk: the same forests
+    np.testing.assert_array_equal(ensemble_scores(again, rows, task("three_class").classes), scores)
+    monkeypatch.undo()
+    unkept = runner_of(use_cache=False)  # nothing else keeps them: the runner does
+    assert unkept.fitted(Cell("all", 0, "RF-cw"), "three_class") is unkept.fitted(Cell("all", 0, "RF-cw"), "three_class")
 
 
 def test_any_grouped_splitter_plugs_in():

@@ -437,12 +437,18 @@ class ExperimentRunner:
 
     def fitted(self, cell: Cell, task_name: str) -> Fitted:
         """The model of a cell fitted for one task (its fold models, chosen setting and CV
-        score): fitted once, then read back, from this process or from the disk cache."""
+        score): fitted once, then read back from the disk cache each time it is asked for,
+        so that the process holds it only while its caller does (a study that explains
+        every held-out session's model holds one at a time). Without the disk cache it is
+        kept in this process, as nothing else would keep it."""
         key = (replace(cell, tasks=(task_name,)), task_name)
-        if key not in self._fitted:
-            self._fitted[key] = self._once(self._fitted_path(cell, task_name), _load_fitted,
-                                           lambda: self._fit(model(cell.model), cell, task_name), _dump_fitted)
-        return self._fitted[key]
+        if key in self._fitted:
+            return self._fitted[key]
+        fitted = self._once(self._fitted_path(cell, task_name), _load_fitted,
+                            lambda: self._fit(model(cell.model), cell, task_name), _dump_fitted)
+        if not self.use_cache:
+            self._fitted[key] = fitted
+        return fitted
 
     def _fitted_path(self, cell: Cell, task_name: str) -> Path:
         """Where the model of a cell fitted for one task is kept."""
