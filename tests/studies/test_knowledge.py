@@ -153,3 +153,14 @@ def test_light_grids_keep_the_forests_depths_at_fewer_trees_and_the_grus_first_s
     assert light["RF-cw"] == {"n_estimators": [100], "max_depth": MODELS["RF-cw"].grid["max_depth"]}
     assert light["GRU"] == {"hidden_size": [16], "batch_size": [32]} and grids["GRU"]["hidden_size"] == [16, 32]
     assert "LR" not in light_grids({}, "LR") and grid_text(light["GRU"]) == "hidden_size 16, batch_size 32"
+
+
+def test_the_out_of_fold_scores_are_gathered_only_when_asked_for(study):
+    runner, without = study
+    assert without.oof.empty  # this chapter fits no threshold on them: not held
+    asked = run_state_study(runner, ["LR"], [0, 1], tasks=("step1",), oof=True)  # the same cells, from the cache
+    pd.testing.assert_frame_equal(asked.predictions, without.predictions)
+    pd.testing.assert_frame_equal(asked.scores, without.scores)
+    training = len(runner.splits("all")[0].train) + len(runner.splits("all")[1].train)
+    assert len(asked.oof) == 3 * training  # every training row of each split, once per feature set
+    assert set(asked.oof["model"]) == {"LR · all", "LR · all+state", "LR · state"}

@@ -176,11 +176,14 @@ def blend(table: pd.DataFrame, models, name: str | None = None) -> pd.DataFrame:
 
 def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule: str | None = "SPB",
               group: str = "all", blends=(), runners: dict[str, ExperimentRunner] | None = None,
-              features: str = "all") -> Study:
+              features: str = "all", oof: bool = True) -> Study:
     """Run every model on every held-out session of ``splits`` (and the robot's ``rule``
     on step 1), add each blend (a tuple of models: :func:`blend`), and gather a :class:`Study`.
     ``runners`` names models run on a runner of their own (e.g. with a grid of their own),
-    on the same utterances and held-out sessions. ``features``: the models' feature set."""
+    on the same utterances and held-out sessions. ``features``: the models' feature set.
+    ``oof``: also gather the training rows' out-of-fold scores, which thresholds and
+    calibrations are fitted on (some 2,500 rows per held-out session, model and task);
+    without it, the study's ``oof`` is empty."""
     runners = dict(runners or {})
     own = {name: r for name, r in runners.items() if name in models}
     for name, other in own.items():
@@ -188,7 +191,7 @@ def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule:
                 or not other.utterances.index.equals(runner.utterances.index):
             raise ValueError(f"the runner given for {name} does not hold out the same sessions of the same utterances")
     plan = [(runner, [m for m in models if m not in own])] + [(r, [m]) for m, r in own.items()]
-    members, predictions, oof = [], [], []
+    members, predictions, out_of_fold = [], [], []
     for i, (by, names) in enumerate(plan):
         cells = grid([group], names, splits, tasks=tuple(tasks), features=(features,)) if names else []
         if rule and i == 0:
@@ -196,13 +199,18 @@ def run_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS, rule:
         if cells:
             members.append(by.run(cells))
             predictions.append(prediction_table(by, cells))
-            oof.append(prediction_table(by, cells, oof=True))
-    members, predictions, oof = (pd.concat(parts, ignore_index=True) for parts in (members, predictions, oof))
+            if oof:
+                out_of_fold.append(prediction_table(by, cells, oof=True))
+    members, predictions = (pd.concat(parts, ignore_index=True) for parts in (members, predictions))
     predictions = pd.concat([predictions] + [blend(predictions, b) for b in blends], ignore_index=True)
-    oof = pd.concat([oof] + [blend(oof, b) for b in blends], ignore_index=True)
+    if oof:
+        out_of_fold = pd.concat(out_of_fold, ignore_index=True)
+        out_of_fold = pd.concat([out_of_fold] + [blend(out_of_fold, b) for b in blends], ignore_index=True)
+    else:
+        out_of_fold = predictions.iloc[:0]
     chance = chance_table(runner, splits, [t for t in tasks if t != "step2"], group)
     scores = pd.concat([session_scores(predictions), chance], ignore_index=True)
-    return Study(predictions, oof, scores, members)
+    return Study(predictions, out_of_fold, scores, members)
 
 
 def run_repeated(runners: list[ExperimentRunner], models, tasks=STUDY_TASKS, rule: str | None = "SPB",
@@ -214,7 +222,7 @@ def run_repeated(runners: list[ExperimentRunner], models, tasks=STUDY_TASKS, rul
     parts = []
     for r, runner in enumerate(runners):
         study = run_study(runner, models, runner.split_indices() if splits is None else splits, tasks, rule,
-                          blends=blends)
+                          blends=blends, oof=False)  # its scores are all it gives
         parts.append(study.scores[~study.scores["model"].isin(CHANCE)].assign(repeat=r))
     return pd.concat(parts, ignore_index=True)
 

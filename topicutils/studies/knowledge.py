@@ -46,13 +46,18 @@ def labelled(model: str, features: str) -> str:
 def _relabel(table: pd.DataFrame, features: str) -> pd.DataFrame:
     if table.empty or "model" not in table:
         return table
-    return table.assign(model=table["model"].map(lambda m: labelled(m, features)))
+    names = {m: labelled(m, features) for m in table["model"].unique()}  # one string per name, not per row
+    return table.assign(model=table["model"].map(names))
 
 
 def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
-                    feature_sets=tuple(FEATURE_SETS.values()), blends=(), rule: str | None = "SPB") -> Study:  # noqa: B008
+                    feature_sets=tuple(FEATURE_SETS.values()), blends=(), rule: str | None = "SPB",
+                    oof: bool = False) -> Study:  # noqa: B008
     """Chapter 09's study once per feature set, on a runner whose utterances carry the
-    state (``session_runner(delay=…)``); the rule and the chance baselines once."""
+    state (``session_runner(delay=…)``); the rule and the chance baselines once.
+    ``oof``: also gather the training rows' out-of-fold scores (:func:`run_study`); this
+    chapter fits no threshold or calibration on them, and over its feature sets, ablations
+    and delays they would be millions of rows held for nothing."""
     missing = [c for c in STATE_COLUMNS if c not in runner.utterances]
     if missing:
         raise ValueError(f"the runner's utterances lack the state's columns {missing}: "
@@ -60,7 +65,7 @@ def run_state_study(runner: ExperimentRunner, models, splits, tasks=STUDY_TASKS,
     parts = []
     for i, features in enumerate(feature_sets):
         study = run_study(runner, models, splits, tasks, rule=rule if i == 0 else None, blends=blends,
-                          features=features)
+                          features=features, oof=oof)
         scores = study.scores if i == 0 else study.scores[~study.scores["model"].isin(CHANCE)]
         parts.append(Study(*(_relabel(t, features) for t in (study.predictions, study.oof, scores, study.members))))
     return Study(*(pd.concat([getattr(p, name) for p in parts], ignore_index=True)
