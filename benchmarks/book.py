@@ -19,6 +19,11 @@ per seed), with the commit and the fingerprint of the computing modules. ``--cac
 runs on a cache that is kept (and may hold cells of an earlier run at the same code
 fingerprint, which are read back, not recomputed): the record is then as honest, the
 timings are not those of a cold build, and the report says which cache it used.
+While a chapter runs, the record is written every minute (:data:`SAVE_EVERY`) with
+``running`` (each running chapter's cells so far, with their times: :func:`cell_times`) and
+``memory_so_far`` (the run's peak and timeline so far, every process at once), so that a run
+stopped inside a long chapter keeps what it measured; ``began`` is the UTC time every
+``timeline`` counts from. A finished run drops both: its chapters' own entries hold them.
 ``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.report.execute.lanes`);
 each chapter's seconds are then its own wall time, beside the other lane's, and
 ``total_seconds`` is the wall time of them all. ``cpu_busy`` is the share of the
@@ -40,6 +45,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -47,6 +53,28 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 #: The chapter that reads a run's record (the book's front page): run last, on this run's record.
 GLANCE = "00_reproduction"
+#: Seconds between the writes of the record while a chapter runs, so that a run stopped in
+#: a chapter (a long one, on a session's clock) keeps the memory and the cells it measured.
+SAVE_EVERY = 60.0
+
+
+def cell_times(notebook: Path) -> list[dict]:
+    """The code cells papermill has begun in an executed notebook, in order: the cell's
+    number, its first line, when it began and ended (UTC, as papermill writes them) and its
+    status; read against a record's memory ``timeline`` (seconds since ``began``), they say
+    which cell held the memory."""
+    try:
+        cells = json.loads(notebook.read_text())["cells"]
+    except (OSError, ValueError, KeyError):  # not written yet, or being written
+        return []
+    out = []
+    for number, cell in enumerate(cells):
+        meta = cell.get("metadata", {}).get("papermill", {})
+        if cell.get("cell_type") == "code" and meta.get("start_time"):
+            source = "".join(cell.get("source", ""))
+            out.append(dict(cell=number, first_line=source.split("\n", 1)[0][:80], began=meta["start_time"],
+                            ended=meta.get("end_time"), status=meta.get("status")))
+    return out
 
 
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
@@ -82,7 +110,13 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
                   python=platform.python_version(), complete=False, chapters={}, memory={},
                   cache="empty" if cache is None else f"kept: {cache}")
 
+    lock = threading.Lock()  # the chapters' ends and the writes while one runs, one at a time
+
     def save(spans_file: Path) -> None:
+        with lock:
+            write(spans_file)
+
+    def write(spans_file: Path) -> None:
         # the numbers every finished chapter recorded (topicutils.report.results): the run's record
         records = {stem: json.loads((scratch / "results" / f"{stem}.json").read_text())
                    for stem in report["chapters"] if (scratch / "results" / f"{stem}.json").is_file()}
@@ -102,33 +136,61 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         os.environ.update(TOPICUTILS_CACHE=str(cache or scratch / "cache"), TOPICUTILS_RESULTS=str(scratch / "results"),
                           **{PROFILE_ENV: str(spans)})
 
-        def done(source: Path, execution) -> None:
-            report["chapters"][source.stem] = round(execution.seconds, 1)
-            report["memory"][source.stem] = {"peak_rss_mb": round(execution.peak_rss / 2**20),
-                                             "peak_pss_mb": None if execution.peak_pss is None else
-                                             round(execution.peak_pss / 2**20),
-                                             "peak_largest_process_mb": round(execution.peak_largest / 2**20),
-                                             "timeline": [list(t) for t in execution.memory_timeline]}
-            print(f"{source.stem}: {report['chapters'][source.stem]} s, "
-                  f"{report['memory'][source.stem]['peak_rss_mb']} MB at most", flush=True)
-            save(spans)
+        def running() -> None:
+            # while chapters run: their cells so far and the run's memory so far (every process at once)
+            report["running"] = {s.stem: cell_times(EXECUTED_DIR / f"{s.stem}.ipynb") for s in sources
+                                 if s.stem not in report["chapters"]
+                                 and (EXECUTED_DIR / f"{s.stem}.ipynb").is_file()
+                                 and (EXECUTED_DIR / f"{s.stem}.ipynb").stat().st_mtime >= began_at}
+            report["memory_so_far"] = {"peak_rss_mb": round(whole.rss / 2**20),
+                                       "peak_pss_mb": None if whole.pss is None else round(whole.pss / 2**20),
+                                       "peak_largest_process_mb": round(whole.largest / 2**20),
+                                       "timeline": [list(t) for t in whole.timeline]}
 
-        timeline, whole = BusyTimeline(every=10.0), PeakMemory()
-        began, ticks = time.perf_counter(), cpu_ticks()
+        def keep_saving(stop: threading.Event) -> None:
+            while not stop.wait(SAVE_EVERY):
+                with lock:
+                    running()
+                    write(spans)
+
+        def done(source: Path, execution) -> None:
+            with lock:
+                report["chapters"][source.stem] = round(execution.seconds, 1)
+                report["memory"][source.stem] = {"peak_rss_mb": round(execution.peak_rss / 2**20),
+                                                 "peak_pss_mb": None if execution.peak_pss is None else
+                                                 round(execution.peak_pss / 2**20),
+                                                 "peak_largest_process_mb": round(execution.peak_largest / 2**20),
+                                                 "timeline": [list(t) for t in execution.memory_timeline]}
+                print(f"{source.stem}: {report['chapters'][source.stem]} s, "
+                      f"{report['memory'][source.stem]['peak_rss_mb']} MB at most", flush=True)
+                write(spans)
+
+        timeline, whole, stop = BusyTimeline(every=10.0), PeakMemory(), threading.Event()
+        began, began_at, ticks = time.perf_counter(), time.time(), cpu_ticks()
+        report["began"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(began_at))  # the timelines' zero
+        saver = threading.Thread(target=keep_saving, args=(stop,), daemon=True)
         with timeline, whole:
-            execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs, done=done,
-                              progress=False)
-            report["complete"] = only is None  # every chapter that computes has run
-            for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
-                save(spans)
-                done(source, measured_execution(source, EXECUTED_DIR / f"{source.stem}.ipynb",
-                                                parameters | {"RECORD": str(path)}))
-            if render:
-                start = time.perf_counter()
-                subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
-                                "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"], check=True)
-                report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
+            saver.start()
+            try:
+                execute_notebooks([s for s in sources if s.stem != GLANCE], EXECUTED_DIR, parameters, jobs=jobs,
+                                  done=done, progress=False)
+                report["complete"] = only is None  # every chapter that computes has run
+                for source in (s for s in sources if s.stem == GLANCE):  # it reads the record: last, on this run's
+                    save(spans)
+                    done(source, measured_execution(source, EXECUTED_DIR / f"{source.stem}.ipynb",
+                                                    parameters | {"RECORD": str(path)}))
+                if render:
+                    start = time.perf_counter()
+                    subprocess.run([str(Path(sys.executable).parent / "jupyter-book"), "build", str(PROJECT_ROOT),
+                                    "--path-output", str(scratch / "book"), "-W", "-n", "--keep-going", "-q"],
+                                   check=True)
+                    report["chapters"]["render (jupyter-book)"] = round(time.perf_counter() - start, 1)
+            finally:
+                stop.set()
+                saver.join()
         report["complete"] = only is None
+        for partial in ("running", "memory_so_far"):  # every chapter ended: its own record holds them
+            report.pop(partial, None)
         save(spans)  # with the timeline's last interval
     return report
 
