@@ -23,7 +23,16 @@ While a chapter runs, the record is written every minute (:data:`SAVE_EVERY`) wi
 ``running`` (each running chapter's cells so far, with their times: :func:`cell_times`) and
 ``memory_so_far`` (the run's peak and timeline so far, every process at once), so that a run
 stopped inside a long chapter keeps what it measured; ``began`` is the UTC time every
-``timeline`` counts from. A finished run drops both: its chapters' own entries hold them.
+``timeline`` counts from. A finished run drops both: its chapters' own entries hold them
+(``cells``: each finished chapter's cells with their times).
+
+A chapter longer than a session is measured in parts: stop the run, then run the same
+command on the same kept cache with ``--continues`` and the stopped record(s) (the same
+file as ``--name`` will do: it is read before it is written over). The cells computed
+before are read back; each part measures the cells it computes, with the kernel holding
+what the cells before it gave. The record (:func:`join_parts`) keeps every part
+(``parts``: its commit, cache, seconds, cells and memory) and gives each chapter's peak
+over them; its numbers are the last part's, which ran the chapter to its end.
 ``--jobs 2`` runs the paper's chapters beside the others (:func:`topicutils.report.execute.lanes`);
 each chapter's seconds are then its own wall time, beside the other lane's, and
 ``total_seconds`` is the wall time of them all. ``cpu_busy`` is the share of the
@@ -77,13 +86,63 @@ def cell_times(notebook: Path) -> list[dict]:
     return out
 
 
+class PartsError(ValueError):
+    """Records that cannot be parts of one run: it names the file, the field and what to do."""
+
+
+def _part(record: dict) -> dict:
+    """One run's measurements, as a part of a run in parts: per chapter, its seconds (None
+    where the run was stopped in it), its cells with their times and its memory."""
+    chapters = {}
+    for stem, seconds in record.get("chapters", {}).items():
+        chapters[stem] = dict(seconds=seconds, stopped=False, cells=record.get("cells", {}).get(stem, []),
+                              memory=record.get("memory", {}).get(stem, {}))
+    for stem, cells in record.get("running", {}).items():  # the chapter the run was stopped in
+        chapters[stem] = dict(seconds=None, stopped=True, cells=cells, memory=record.get("memory_so_far", {}))
+    return dict({k: record.get(k) for k in ("commit", "date", "began", "total_seconds", "cache", "work")},
+                chapters=chapters)
+
+
+def join_parts(records: list[tuple[str, dict]]) -> dict:
+    """The record of a run in parts from the records of its parts, in order (``(file,
+    record)`` pairs; a record already joined brings its parts): the last record's fields
+    and numbers, ``parts`` with every part's measurements, and each chapter's peak memory
+    over the parts (``peak_part``: the part it came from). Raises :class:`PartsError`
+    where they did not run the same code and parameters on a kept cache, or where an
+    earlier one is not stopped."""
+    last_file, last = records[-1]
+    for file, record in records:
+        for field in ("code", "parameters", "quick", "cache"):
+            if record.get(field) != last.get(field):
+                raise PartsError(f"{file}: its {field} ({record.get(field)!r}) is not that of {last_file} "
+                                 f"({last.get(field)!r}): the parts of a run must run the same code and parameters "
+                                 "(a cache of other code is not read back); start the chapter anew instead")
+        if not str(record.get("cache", "")).startswith("kept"):
+            raise PartsError(f"{file}: it ran on an empty cache, which went with it ({record.get('cache')!r}), so "
+                             "nothing it computed can be read back: run the chapter with --cache DIR")
+    for file, record in records[:-1]:
+        if record.get("complete") or not (record.get("running") or record.get("parts")):
+            raise PartsError(f"{file}: it is not a stopped run (no 'running' chapter), so there is nothing to "
+                             "continue: drop it from --continues")
+    parts = [p for _, record in records for p in (record["parts"] if "parts" in record else [_part(record)])]
+    joined = {k: v for k, v in last.items() if k != "parts"}
+    joined["parts"], joined["memory"] = parts, {}
+    for stem in last.get("chapters", {}):  # a chapter ended: its peak over the parts that ran it
+        ran = [(i, p["chapters"][stem]["memory"]) for i, p in enumerate(joined["parts"]) if stem in p["chapters"]]
+        peak = {key: max((m.get(key) for _, m in ran if m.get(key) is not None), default=None)
+                for key in ("peak_rss_mb", "peak_pss_mb", "peak_largest_process_mb")}
+        joined["memory"][stem] = dict(peak, peak_part=max(ran, key=lambda im: im[1].get("peak_rss_mb") or 0)[0])
+    return joined
+
+
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
-                 cache: Path | None = None, jobs: int = 1) -> dict:
+                 cache: Path | None = None, jobs: int = 1, continues: list[tuple[str, dict]] = ()) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``
     after every chapter (``"complete": false`` until every computing chapter has run), so a
     stopped profile keeps what it measured. The front page, which reads a run's record,
     runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
-    ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side."""
+    ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side.
+    ``continues``: the records of the stopped parts this run continues (:func:`join_parts`)."""
     from topicutils.report.execute import EXECUTED_DIR, execute_notebooks, measured_execution, notebook_sources
     from topicutils.utils.cache import code_fingerprint, module_fingerprints
     from topicutils.utils.paths import PROJECT_ROOT
@@ -107,7 +166,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, jobs=jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                  python=platform.python_version(), complete=False, chapters={}, memory={},
+                  python=platform.python_version(), complete=False, chapters={}, memory={}, cells={},
                   cache="empty" if cache is None else f"kept: {cache}")
 
     lock = threading.Lock()  # the chapters' ends and the writes while one runs, one at a time
@@ -128,7 +187,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
                                 "peak_pss_mb": None if whole.pss is None else round(whole.pss / 2**20)}
         report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
-        path.write_text(json.dumps(report, indent=2) + "\n")
+        written = join_parts([*continues, (str(path), report)]) if continues else report
+        path.write_text(json.dumps(written, indent=2) + "\n")
 
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
@@ -161,6 +221,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
                                                  round(execution.peak_pss / 2**20),
                                                  "peak_largest_process_mb": round(execution.peak_largest / 2**20),
                                                  "timeline": [list(t) for t in execution.memory_timeline]}
+                report["cells"][source.stem] = cell_times(EXECUTED_DIR / f"{source.stem}.ipynb")
                 print(f"{source.stem}: {report['chapters'][source.stem]} s, "
                       f"{report['memory'][source.stem]['peak_rss_mb']} MB at most", flush=True)
                 write(spans)
@@ -206,6 +267,9 @@ def main() -> None:
                         help="a notebook parameter (a Python literal if it parses, else a string), recorded in the report")
     parser.add_argument("--cache", type=Path, help="a cache folder to keep and reuse (default: an empty one)")
     parser.add_argument("--name", help="name of the results file (default: book-quick or book-full)")
+    parser.add_argument("--continues", nargs="+", type=Path, default=[], metavar="RECORD",
+                        help="the records of the stopped runs this one continues on the same --cache (a name "
+                             "of benchmarks/results/ or a path): the record keeps their measurements as parts")
     args = parser.parse_args()
     if args.render and args.only is not None:
         parser.error("--render builds the whole book, which needs every chapter executed: drop --only, or --render")
@@ -214,8 +278,18 @@ def main() -> None:
     from topicutils.report.execute import parameter_value
 
     extra = {name: parameter_value(text) for name, text in args.param}
+    continues = [(str(p), json.loads(p.read_text())) for p in (c if c.is_file() else RESULTS / f"{c}.json"
+                                                                for c in args.continues)]
+    if continues:
+        from topicutils.utils.cache import code_fingerprint
+
+        if args.cache is None:
+            parser.error("--continues reads back what the stopped runs computed: give their --cache DIR")
+        planned = dict(code=code_fingerprint(), parameters={"QUICK": args.quick, "N_JOBS": args.n_jobs, **extra},
+                       quick=args.quick, cache=f"kept: {args.cache}")
+        join_parts([*continues, ("this run", planned)])  # fails here, before hours of work
     report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,
-                          jobs=args.jobs)
+                          jobs=args.jobs, continues=continues)
     print(f"total {report['total_seconds']} s; written {path}")
 
 
