@@ -135,6 +135,11 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
     return joined
 
 
+def run_parameters(quick: bool, n_jobs: int, extra=None) -> dict:
+    """The parameters every notebook of a run is given (and its record keeps)."""
+    return {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
+
+
 def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool = False, extra=None,
                  cache: Path | None = None, jobs: int = 1, continues: list[tuple[str, dict]] = ()) -> dict:
     """Execute the notebooks from an empty cache; write the timings and records to ``path``
@@ -159,7 +164,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     )
 
     sources = [s for s in notebook_sources() if not only or s.stem in only]
-    parameters = {"QUICK": quick, "N_JOBS": n_jobs, **(extra or {})}
+    parameters = run_parameters(quick, n_jobs, extra)
     from topicutils.models.nn import fused_recurrent
 
     # built here, once, before the kernels would each try; the report says which recurrence ran
@@ -278,14 +283,18 @@ def main() -> None:
     from topicutils.report.execute import parameter_value
 
     extra = {name: parameter_value(text) for name, text in args.param}
-    continues = [(str(p), json.loads(p.read_text())) for p in (c if c.is_file() else RESULTS / f"{c}.json"
-                                                                for c in args.continues)]
+    continues = []
+    for given in args.continues:
+        found = given if given.is_file() else RESULTS / f"{given}.json"
+        if not found.is_file():
+            parser.error(f"--continues {given}: no such record (neither that file nor {found})")
+        continues.append((str(found), json.loads(found.read_text())))
     if continues:
         from topicutils.utils.cache import code_fingerprint
 
         if args.cache is None:
             parser.error("--continues reads back what the stopped runs computed: give their --cache DIR")
-        planned = dict(code=code_fingerprint(), parameters={"QUICK": args.quick, "N_JOBS": args.n_jobs, **extra},
+        planned = dict(code=code_fingerprint(), parameters=run_parameters(args.quick, args.n_jobs, extra),
                        quick=args.quick, cache=f"kept: {args.cache}")
         join_parts([*continues, ("this run", planned)])  # fails here, before hours of work
     report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,

@@ -3,6 +3,7 @@ editable copies of it for the bad-input tests."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from topicutils.data.dataset import AGGREGATED_DIR, AGGREGATED_SUFFIX, SEQUENTIAL_DIR, SEQUENTIAL_SUFFIX
-from topicutils.utils.paths import data_dir
+from topicutils.utils.paths import PROJECT_ROOT, data_dir
 
 #: Two sessions, one of each group size, copied for tests that damage files.
 SMALL_SESSIONS = ("2022-06-27_11-03-43", "2022-08-04_16-20-10")
@@ -135,3 +136,11 @@ def quick_moderator(real_data):
     from topicutils.robot.moderator import train_moderator
 
     return train_moderator(load_utterances(real_data, **PAPER_VARIANT), model="LR", quick=True, n_jobs=1)
+
+
+def benchmark_script(name: str):
+    """The module of ``benchmarks/<name>.py`` (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, PROJECT_ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

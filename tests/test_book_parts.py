@@ -3,20 +3,15 @@ same kept cache) is one record with every part's measurements and the peak over 
 
 from __future__ import annotations
 
-import importlib.util
 
 import pytest
 
-from topicutils.utils.paths import PROJECT_ROOT
+from conftest import benchmark_script
+
 
 STEM = "12_what_the_robot_knows"
 
 
-def _book():
-    spec = importlib.util.spec_from_file_location("book", PROJECT_ROOT / "benchmarks" / "book.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _record(commit, *, stopped, rss, pss=None, code="c0de", cache="kept: /cache", numbers=None):
@@ -32,7 +27,7 @@ def _record(commit, *, stopped, rss, pss=None, code="c0de", cache="kept: /cache"
 
 
 def test_a_continued_run_keeps_every_part_and_the_peak_over_them():
-    book = _book()
+    book = benchmark_script("book")
     first = _record("aaa", stopped=True, rss=3699, pss=3094)
     second = _record("bbb", stopped=True, rss=2800, pss=None)
     last = _record("ccc", stopped=False, rss=1400, pss=1200, numbers={STEM: {"recap": 1}})
@@ -54,14 +49,14 @@ def test_a_continued_run_keeps_every_part_and_the_peak_over_them():
 
 @pytest.mark.parametrize("change, field", [({"code": "other"}, "code"), ({"cache": "kept: /elsewhere"}, "cache")])
 def test_parts_of_other_code_or_another_cache_are_refused_naming_the_file_and_field(change, field):
-    book = _book()
+    book = benchmark_script("book")
     earlier = _record("aaa", stopped=True, rss=10, **change)
     with pytest.raises(book.PartsError, match=f"earlier.json: its {field}"):
         book.join_parts([("earlier.json", earlier), ("last.json", _record("ccc", stopped=False, rss=5))])
 
 
 def test_a_finished_run_or_an_empty_cache_cannot_be_continued():
-    book = _book()
+    book = benchmark_script("book")
     finished = _record("aaa", stopped=False, rss=10)
     with pytest.raises(book.PartsError, match="finished.json: it is not a stopped run"):
         book.join_parts([("finished.json", finished), ("last.json", _record("ccc", stopped=False, rss=5))])

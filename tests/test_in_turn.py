@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
 
-from topicutils.utils.paths import PROJECT_ROOT
+from conftest import benchmark_script
+
 
 FAKE = """import argparse, json, os, sys
 from pathlib import Path
@@ -22,15 +22,10 @@ record = dict(tree=Path(__file__).parent.parent.name, size=args.size, path=os.en
 """
 
 
-def _in_turn():
-    spec = importlib.util.spec_from_file_location("in_turn", PROJECT_ROOT / "benchmarks" / "in_turn.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_each_tree_runs_the_benchmark_on_its_own_code_in_the_order_given(tmp_path, monkeypatch):
-    in_turn = _in_turn()
+    in_turn = benchmark_script("in_turn")
     monkeypatch.setattr(in_turn, "RESULTS", tmp_path)
     trees = [tmp_path / "new", tmp_path / "old"]
     for tree in trees:
