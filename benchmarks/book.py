@@ -108,8 +108,9 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
     record)`` pairs; a record already joined brings its parts): the last record's fields
     and numbers, ``parts`` with every part's measurements, and each chapter's peak memory
     over the parts (``peak_part``: the part it came from). Raises :class:`PartsError`
-    where they did not run the same code and parameters on a kept cache, or where an
-    earlier one is not stopped."""
+    where they did not run the same code and parameters on a kept cache, where an earlier
+    one is not stopped, or where the last one does not run a chapter an earlier one was
+    stopped in (``notebooks``: the chapters a run executes)."""
     last_file, last = records[-1]
     for file, record in records:
         for field in ("code", "parameters", "quick", "cache"):
@@ -124,6 +125,12 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
         if record.get("complete") or not (record.get("running") or record.get("parts")):
             raise PartsError(f"{file}: it is not a stopped run (no 'running' chapter), so there is nothing to "
                              "continue: drop it from --continues")
+        stopped = set(record.get("running", {})) | {stem for part in record.get("parts", [])
+                                                    for stem, chapter in part["chapters"].items() if chapter["stopped"]}
+        left_out = sorted(stopped - set(last.get("notebooks") or stopped))  # records before 'notebooks': not checked
+        if left_out:
+            raise PartsError(f"{file}: it was stopped in {', '.join(left_out)}, which {last_file} does not run "
+                             f"(it runs {', '.join(last['notebooks'])}): continue it with --only {' '.join(left_out)}")
     parts = [p for _, record in records for p in (record["parts"] if "parts" in record else [_part(record)])]
     joined = {k: v for k, v in last.items() if k != "parts"}
     joined["parts"], joined["memory"] = parts, {}
@@ -133,6 +140,13 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
                 for key in ("peak_rss_mb", "peak_pss_mb", "peak_largest_process_mb")}
         joined["memory"][stem] = dict(peak, peak_part=max(ran, key=lambda im: im[1].get("peak_rss_mb") or 0)[0])
     return joined
+
+
+def run_sources(only=None) -> list[Path]:
+    """The notebooks a run executes: every chapter, or those of ``--only``."""
+    from topicutils.report.execute import notebook_sources
+
+    return [s for s in notebook_sources() if not only or s.stem in only]
 
 
 def run_parameters(quick: bool, n_jobs: int, extra=None) -> dict:
@@ -148,7 +162,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     runs last, on this run's. ``cache``: a kept cache folder to use instead of an empty one.
     ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side.
     ``continues``: the records of the stopped parts this run continues (:func:`join_parts`)."""
-    from topicutils.report.execute import EXECUTED_DIR, execute_notebooks, measured_execution, notebook_sources
+    from topicutils.report.execute import EXECUTED_DIR, execute_notebooks, measured_execution
     from topicutils.utils.cache import code_fingerprint, module_fingerprints
     from topicutils.utils.paths import PROJECT_ROOT
     from topicutils.utils.profiling import (
@@ -163,7 +177,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         summarise,
     )
 
-    sources = [s for s in notebook_sources() if not only or s.stem in only]
+    sources = run_sources(only)
     parameters = run_parameters(quick, n_jobs, extra)
     from topicutils.models.nn import fused_recurrent
 
@@ -171,7 +185,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, jobs=jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                  python=platform.python_version(), complete=False, chapters={}, memory={}, cells={},
+                  python=platform.python_version(), notebooks=[s.stem for s in sources], complete=False,
+                  chapters={}, memory={}, cells={},
                   cache="empty" if cache is None else f"kept: {cache}")
 
     lock = threading.Lock()  # the chapters' ends and the writes while one runs, one at a time
@@ -295,7 +310,8 @@ def main() -> None:
         if args.cache is None:
             parser.error("--continues reads back what the stopped runs computed: give their --cache DIR")
         planned = dict(code=code_fingerprint(), parameters=run_parameters(args.quick, args.n_jobs, extra),
-                       quick=args.quick, cache=f"kept: {args.cache}")
+                       quick=args.quick, cache=f"kept: {args.cache}",
+                       notebooks=[s.stem for s in run_sources(args.only)])
         join_parts([*continues, ("this run", planned)])  # fails here, before hours of work
     report = profile_book(args.quick, args.n_jobs, path, args.only, args.render, extra=extra, cache=args.cache,
                           jobs=args.jobs, continues=continues)

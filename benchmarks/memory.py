@@ -5,9 +5,12 @@ half second, and what the runner keeps once the study is done.
     python benchmarks/memory.py                      # the GRU on 6 held-out sessions
     python benchmarks/memory.py --models LSTM MLP --sessions 4
     python benchmarks/memory.py --before /tmp/old    # a worktree of an older commit first, in turn
+    python benchmarks/memory.py --env MALLOC_MMAP_THRESHOLD_=65536   # without, then with a setting
 
 Each run is a process of its own, from an empty cache (a temporary folder). Writes
-``benchmarks/results/memory.json`` (or ``--name``): per run, the commit, the peak resident
+``benchmarks/results/memory.json`` (or ``--name``): per run, the commit, the environment
+variables it was given (``env``), the seconds (wall; the CPU's, of the run and its workers,
+in user code and in the system's: ``user_seconds``, ``system_seconds``), the peak resident
 memory of the study's process and of its workers (summed), the memory the process still
 holds after the study, and the pickled size of what the runner keeps of its searches
 (``_searched``) and fitted models (``_fitted``).
@@ -20,6 +23,7 @@ import json
 import os
 import pickle
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -70,15 +74,21 @@ def profile(models, sessions: int, n_jobs: int) -> dict:
                 kept_pickled_mb=kept)
 
 
-def run(tree: Path, models, sessions: int, n_jobs: int) -> dict:
-    """One run, in a new process on the code of ``tree`` (a checkout of the project)."""
+def run(tree: Path, models, sessions: int, n_jobs: int, settings: dict[str, str] | None = None) -> dict:
+    """One run, in a new process on the code of ``tree`` (a checkout of the project), with
+    the environment variables ``settings`` added (its workers inherit them)."""
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tree, check=True).stdout.strip()
     with tempfile.TemporaryDirectory() as scratch:
-        env = os.environ | {"TOPICUTILS_CACHE": scratch, "PYTHONPATH": str(tree)}
+        env = os.environ | (settings or {}) | {"TOPICUTILS_CACHE": scratch, "PYTHONPATH": str(tree)}
         code = (f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from memory import profile; "
                 f"print(json.dumps(profile({list(models)!r}, {sessions}, {n_jobs})))")
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, capture_output=True, text=True, check=True)
-    return dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), **json.loads(out.stdout.strip().splitlines()[-1]))
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # with its workers, which it waited for
+    return dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), env=settings or {},
+                **json.loads(out.stdout.strip().splitlines()[-1]),
+                user_seconds=round(after.ru_utime - before.ru_utime, 1),
+                system_seconds=round(after.ru_stime - before.ru_stime, 1))
 
 
 def main() -> None:
@@ -87,11 +97,18 @@ def main() -> None:
     parser.add_argument("--sessions", type=int, default=6)
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--before", type=Path, help="a worktree of an older commit, run first")
+    parser.add_argument("--env", nargs="+", default=[], metavar="NAME=VALUE",
+                        help="environment variables of a second run, after one without them (e.g. the allocator's)")
     parser.add_argument("--name", default="memory")
     args = parser.parse_args()
-    trees = ([args.before] if args.before else []) + [Path(__file__).resolve().parent.parent]
+    if any("=" not in pair for pair in args.env):
+        parser.error(f"--env takes NAME=VALUE pairs, not {' '.join(p for p in args.env if '=' not in p)}")
+    here = Path(__file__).resolve().parent.parent
+    trees = ([(args.before, {})] if args.before else []) + [(here, {})]
+    if args.env:
+        trees.append((here, dict(pair.split("=", 1) for pair in args.env)))
     report = dict(machine=platform.machine(), cores=os.cpu_count(),
-                  runs=[run(tree, args.models, args.sessions, args.n_jobs) for tree in trees])
+                  runs=[run(tree, args.models, args.sessions, args.n_jobs, settings) for tree, settings in trees])
     path = RESULTS / f"{args.name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))

@@ -63,3 +63,18 @@ def test_a_finished_run_or_an_empty_cache_cannot_be_continued():
     empty = [_record(c, stopped=s, rss=5, cache="empty") for c, s in (("aaa", True), ("ccc", False))]
     with pytest.raises(book.PartsError, match="ran on an empty cache"):
         book.join_parts([("a.json", empty[0]), ("c.json", empty[1])])
+
+
+def test_a_run_that_does_not_run_the_stopped_chapter_cannot_continue_it():
+    book = benchmark_script("book")
+    stopped = _record("aaa", stopped=True, rss=10)
+    other = dict(_record("ccc", stopped=False, rss=5), notebooks=["07_feature_sets"])
+    with pytest.raises(book.PartsError, match=f"stopped.json: it was stopped in {STEM}, .*--only {STEM}"):
+        book.join_parts([("stopped.json", stopped), ("last.json", other)])
+    same = dict(other, notebooks=[STEM])
+    assert book.join_parts([("stopped.json", stopped), ("last.json", same)])["parts"][0]["commit"] == "aaa"
+    # and a record joined before keeps its stopped chapter through its parts
+    again = book.join_parts([("stopped.json", stopped), ("again.json", _record("bbb", stopped=True, rss=8))])
+    with pytest.raises(book.PartsError, match="again.json: it was stopped in"):
+        book.join_parts([("again.json", again), ("last.json", other)])
+    assert book.run_sources([STEM])[0].stem == STEM
