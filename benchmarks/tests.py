@@ -5,7 +5,8 @@ tests spread one by one but for those sharing a module fixture), and their slowe
     python benchmarks/tests.py --name try    # or benchmarks/results/try.json
 
 The speed issue's target for these is two minutes on 2 cores. The file names the commit,
-the wall time, pytest's summary line, the twenty slowest test phases and the seconds of
+the wall time, pytest's summary line, the tests that failed (``failed``: none, or what to
+look at when the summary says some did), the twenty slowest test phases and the seconds of
 each test file (every phase of its tests, summed: what the two workers share out), and
 how busy the machine's cores were (``cpu_busy``: the share of their time not idle) and how
 much of that time their host took for other work (``cpu_stolen``).
@@ -33,7 +34,7 @@ def main() -> int:
     from topicutils.utils.profiling import busy_share, cpu_ticks, provenance, stolen_share
 
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-m", "not notebooks", "-q",
-               "-p", "no:cacheprovider", "--durations=0"]
+               "-p", "no:cacheprovider", "--durations=0", "-rf"]
     start, ticks = time.perf_counter(), cpu_ticks()
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     seconds, now = time.perf_counter() - start, cpu_ticks()
@@ -47,7 +48,8 @@ def main() -> int:
     summary = next((line.strip("= ") for line in reversed(run.stdout.splitlines()) if " in " in line), "")
     report = dict(**provenance(ROOT), command=" ".join(command[1:]), exit_code=run.returncode,
                   seconds=round(seconds, 1), cpu_busy=busy_share(ticks, now), cpu_stolen=stolen_share(ticks, now),
-                  summary=summary, phase_seconds=round(sum(by_file.values()), 1),
+                  summary=summary, failed=re.findall(r"^FAILED (\S+)", run.stdout, re.MULTILINE),
+                  phase_seconds=round(sum(by_file.values()), 1),
                   slowest=phases[:20], seconds_by_file=by_file)
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{args.name}.json"
