@@ -12,8 +12,6 @@ from conftest import benchmark_script
 STEM = "12_what_the_robot_knows"
 
 
-
-
 def _record(commit, *, stopped, rss, pss=None, code="c0de", cache="kept: /cache", numbers=None):
     memory = {"peak_rss_mb": rss, "peak_pss_mb": pss, "peak_largest_process_mb": rss // 2, "timeline": [[0.5, rss, 1]]}
     cells = [{"cell": 1, "first_line": f"study in {commit}", "began": "t0", "ended": None if stopped else "t1"}]

@@ -22,8 +22,6 @@ record = dict(tree=Path(__file__).parent.parent.name, size=args.size, path=os.en
 """
 
 
-
-
 def test_each_tree_runs_the_benchmark_on_its_own_code_in_the_order_given(tmp_path, monkeypatch):
     in_turn = benchmark_script("in_turn")
     monkeypatch.setattr(in_turn, "RESULTS", tmp_path)
