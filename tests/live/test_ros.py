@@ -25,17 +25,21 @@ from topicutils.live import ros
 from topicutils.live.stream import stream_folder
 from topicutils.robot.moderator import Moderator
 
+#: Seconds without audio that end a stream here: the player, the stand-in server and the
+#: stream share this process, and on a loaded machine the player can stall between chunks.
+IDLE = 3.0
+
 
 class StandInRosbridge:
     """A local WebSocket server that relays published messages to the topic's subscribers,
     as a rosbridge server relays them through its ROS graph."""
 
-    def __init__(self):
+    def __init__(self, **keepalive):
         from websockets.sync.server import serve
 
         self._subscribers, self._types = defaultdict(list), {}
         self._lock, self.subscribed = threading.Lock(), defaultdict(threading.Event)
-        self._server = serve(self._handle, "127.0.0.1", 0, max_size=None)
+        self._server = serve(self._handle, "127.0.0.1", 0, max_size=None, max_queue=None, **keepalive)
         self.url = f"ws://127.0.0.1:{self._server.socket.getsockname()[1]}"
         threading.Thread(target=self._server.serve_forever, daemon=True).start()
 
@@ -101,13 +105,48 @@ def test_the_messages_carry_the_audio_and_the_body_frames_as_they_are():
     assert ros.seconds_of({"secs": 3, "nsecs": 500_000_000}) == ros.seconds_of({"sec": 3, "nanosec": 500_000_000})
 
 
+def test_a_client_far_behind_the_messages_keeps_its_connection_and_gets_them_all():
+    """A moderator slower than the messages for longer than the server's keepalive: the
+    client still answers the pings (it reads the socket as the messages come), so the
+    server keeps it, and it gets every message, in order."""
+    server = StandInRosbridge(ping_interval=0.5, ping_timeout=0.5)
+    try:
+        with ros.Rosbridge(server.url) as late, ros.Rosbridge(server.url) as player:
+            late.subscribe("/chatter", "std_msgs/String")
+            assert server.subscribed["/chatter"].wait(30)
+            player.advertise("/chatter", "std_msgs/String")
+            for i in range(2000):
+                player.publish("/chatter", {"data": f"{i:05d}" + "x" * 5000})
+            time.sleep(3.0)  # six keepalive timeouts of the server's without reading a message
+            got = []
+            while (message := late.receive(timeout=2.0)) is not None:
+                got.append(int(message[1]["data"][:5]))
+        assert got == list(range(2000))
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("code, raised, said", [(1000, EOFError, "closed the connection"),
+                                                (1011, RecordingError, r"broke \(received 1011 \(internal error\) overloaded")])
+def test_a_closed_connection_ends_the_stream_and_a_broken_one_says_why(code, raised, said):
+    from websockets.sync.server import serve
+
+    with serve(lambda connection: connection.close(code, "overloaded" if code == 1011 else ""), "127.0.0.1", 0) as server:
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        with ros.Rosbridge(f"ws://127.0.0.1:{server.socket.getsockname()[1]}") as client, \
+                pytest.raises(raised, match=said):
+            client.receive(timeout=10.0)
+        server.shutdown()
+
+
 def _stream(bridge, moderator, ids, voices, **settings):
-    """ros_stream in a thread of its own, once it has subscribed: its events, when done."""
+    """ros_stream in a thread of its own, once it has subscribed: its events, when done. It ends
+    :data:`IDLE` seconds after the last audio."""
     events, failures = [], []
 
     def read():
         try:
-            events.extend(ros.ros_stream(moderator, bridge.url, voices, ids, idle=1.0, **settings))
+            events.extend(ros.ros_stream(moderator, bridge.url, voices, ids, idle=IDLE, **settings))
         except Exception as error:  # noqa: BLE001 - reported by the test
             failures.append(error)
 
@@ -157,7 +196,7 @@ def test_the_live_command_reads_the_robots_topics_and_says_what_it_lacks(recordi
                               daemon=True)
     player.start()
     assert main(["live", "--model", str(saved), "--rosbridge", bridge.url, "--voices", *voices, "--body-ids",
-                 ",".join(f"{b}={k}" for b, k in ids.items()), "--idle", "1"]) == 0
+                 ",".join(f"{b}={k}" for b, k in ids.items()), "--idle", str(IDLE)]) == 0
     player.join(timeout=60)
     printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     decisions = [e for e in printed if e["event"] == "decision"]

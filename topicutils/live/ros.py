@@ -80,7 +80,11 @@ class Rosbridge:
 
         self._open = ExitStack()
         try:
-            self._socket = self._open.enter_context(connect(url, open_timeout=timeout, max_size=None))
+            # max_queue=None: the messages are read off the socket as they come, however far the
+            # moderator is behind them; with a bounded queue, reading stops when it is full, the
+            # server's keepalive pings go unanswered and the server drops a connection that is
+            # only slow (a stream ended a third of the way into a recording that way)
+            self._socket = self._open.enter_context(connect(url, open_timeout=timeout, max_size=None, max_queue=None))
         except (OSError, TimeoutError) as error:
             raise RecordingError(f"no rosbridge server at {url} ({error}): is rosbridge_server running there?") from None
         self.url = url
@@ -103,16 +107,21 @@ class Rosbridge:
     def receive(self, timeout: float) -> tuple[str, dict] | None:
         """The next message of a subscribed topic, as ``(topic, message)``; None if none
         came within ``timeout`` seconds. A status message of the server about a request of
-        this client's (a topic of the wrong type, say) is raised as an error."""
-        from websockets.exceptions import ConnectionClosed
+        this client's (a topic of the wrong type, say) is raised as an error. The server's
+        closing the connection is :class:`EOFError`; a connection that broke (a keepalive that
+        timed out, an internal error of the server's) is a :class:`RecordingError` that says why."""
+        from websockets.exceptions import ConnectionClosedError, ConnectionClosedOK
 
         while True:  # past the server's other messages (a status that is not an error)
             try:
                 message = json.loads(self._socket.recv(timeout=timeout))
             except TimeoutError:
                 return None
-            except ConnectionClosed:
+            except ConnectionClosedOK:
                 raise EOFError(f"the rosbridge server at {self.url} closed the connection") from None
+            except ConnectionClosedError as error:
+                raise RecordingError(f"the connection to the rosbridge server at {self.url} broke ({error}); "
+                                     f"the stream stops here: start it again once the server is back") from None
             if message.get("op") == "status" and message.get("level") == "error":
                 raise RecordingError(f"rosbridge at {self.url}: {message.get('msg')}")
             if message.get("op") == "publish":
@@ -199,7 +208,8 @@ def ros_stream(moderator, url: str, voices, body_ids: dict[int, int], *, rate: i
     publish them on ``events_topic`` (None: not published). ``origin``: the ROS time of the
     audio's first sample, where the robot knows it (default: the local clock when the first
     audio message came, less its length). The stream ends when no audio has come for
-    ``idle`` seconds (``timeout`` before the first), or the server goes."""
+    ``idle`` seconds (``timeout`` before the first), or the server closes the connection; a
+    connection that breaks raises :class:`RecordingError`."""
     from topicutils.live.stream import LiveModerator
 
     voices = list(voices)
