@@ -138,7 +138,8 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
         ran = [(i, p["chapters"][stem]["memory"]) for i, p in enumerate(joined["parts"]) if stem in p["chapters"]]
         peak = {key: max((m.get(key) for _, m in ran if m.get(key) is not None), default=None)
                 for key in ("peak_rss_mb", "peak_pss_mb", "peak_largest_process_mb")}
-        joined["memory"][stem] = dict(peak, peak_part=max(ran, key=lambda im: im[1].get("peak_rss_mb") or 0)[0])
+        part, memory = max(ran, key=lambda im: im[1].get("peak_rss_mb") or 0)
+        joined["memory"][stem] = dict(peak, peak_part=part, **({"at_peak": memory["at_peak"]} if "at_peak" in memory else {}))
     return joined
 
 
@@ -225,6 +226,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
             report["memory_so_far"] = {"peak_rss_mb": round(whole.rss / 2**20),
                                        "peak_pss_mb": None if whole.pss is None else round(whole.pss / 2**20),
                                        "peak_largest_process_mb": round(whole.largest / 2**20),
+                                       "at_peak": whole.peak_parts_mb(),
                                        "timeline": [list(t) for t in whole.timeline]}
 
         def keep_saving(stop: threading.Event) -> None:
@@ -240,6 +242,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
                                                  "peak_pss_mb": None if execution.peak_pss is None else
                                                  round(execution.peak_pss / 2**20),
                                                  "peak_largest_process_mb": round(execution.peak_largest / 2**20),
+                                                 "at_peak": execution.peak_parts,
                                                  "timeline": [list(t) for t in execution.memory_timeline]}
                 report["cells"][source.stem] = cell_times(EXECUTED_DIR / f"{source.stem}.ipynb")
                 print(f"{source.stem}: {report['chapters'][source.stem]} s, "

@@ -13,7 +13,8 @@ STEM = "12_what_the_robot_knows"
 
 
 def _record(commit, *, stopped, rss, pss=None, code="c0de", cache="kept: /cache", numbers=None):
-    memory = {"peak_rss_mb": rss, "peak_pss_mb": pss, "peak_largest_process_mb": rss // 2, "timeline": [[0.5, rss, 1]]}
+    memory = {"peak_rss_mb": rss, "peak_pss_mb": pss, "peak_largest_process_mb": rss // 2, "timeline": [[0.5, rss, 1]],
+              "at_peak": {"anonymous_mb": rss - 300, "file_backed_mb": 300, "processes_mb": [[rss, 300]]}}
     cells = [{"cell": 1, "first_line": f"study in {commit}", "began": "t0", "ended": None if stopped else "t1"}]
     record = dict(commit=commit, code=code, parameters={"QUICK": False, "N_JOBS": 2}, quick=False, cache=cache,
                   date="d", began="b", total_seconds=100.0, work=[], complete=False, records=numbers or {})
@@ -34,7 +35,7 @@ def test_a_continued_run_keeps_every_part_and_the_peak_over_them():
     assert [p["chapters"][STEM]["stopped"] for p in joined["parts"]] == [True, True, False]
     assert joined["parts"][0]["chapters"][STEM]["cells"][0]["first_line"] == "study in aaa"
     assert joined["memory"][STEM] == {"peak_rss_mb": 3699, "peak_pss_mb": 3094, "peak_largest_process_mb": 1849,
-                                      "peak_part": 0}
+                                      "peak_part": 0, "at_peak": first["memory_so_far"]["at_peak"]}
     assert joined["records"] == {STEM: {"recap": 1}} and joined["commit"] == "ccc"  # the numbers: the last part's
 
     # stopped again, then continued: the parts chain, none twice

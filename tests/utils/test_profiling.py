@@ -84,6 +84,10 @@ def test_peak_memory_sums_the_descendants_it_saw():
     assert len(memory.timeline) >= 3 and max(total for _, total, _ in memory.timeline) > 180
     assert all(largest <= total for _, total, largest in memory.timeline)
     assert memory.pss is None or 180 * 2**20 < memory.pss <= memory.rss
+    parts = memory.peak_parts_mb()  # at the peak: the 200 MB child first, its block anonymous
+    assert len(parts["processes_mb"]) == 2 and parts["processes_mb"][0][0] > 180
+    assert parts["processes_mb"][0][0] - parts["processes_mb"][0][1] > 180
+    assert parts["anonymous_mb"] + parts["file_backed_mb"] == sum(r for r, _ in parts["processes_mb"])
     with PeakMemory(every=0.05) as idle:
         pass
     assert idle.rss == 0

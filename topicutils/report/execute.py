@@ -116,13 +116,15 @@ def tag_for_the_book(notebook):
 class Execution(NamedTuple):
     """What one notebook's execution took: its wall time, the peak memory of its kernel and
     workers together and of its largest process (:class:`topicutils.utils.profiling.PeakMemory`,
-    bytes), and their timeline (MB)."""
+    bytes), their timeline (MB) and what the summed peak was made of
+    (:meth:`~topicutils.utils.profiling.PeakMemory.peak_parts_mb`)."""
 
     seconds: float
     peak_rss: int
     peak_pss: int | None
     peak_largest: int = 0
     memory_timeline: tuple = ()
+    peak_parts: dict | None = None
 
 
 def measured_execution(source: Path, output: Path, parameters: dict[str, Any], progress: bool = False) -> Execution:
@@ -130,7 +132,8 @@ def measured_execution(source: Path, output: Path, parameters: dict[str, Any], p
     start = time.perf_counter()
     with PeakMemory() as memory:
         execute_notebook(source, output, parameters, progress=progress)
-    return Execution(time.perf_counter() - start, memory.rss, memory.pss, memory.largest, tuple(memory.timeline))
+    return Execution(time.perf_counter() - start, memory.rss, memory.pss, memory.largest, tuple(memory.timeline),
+                     memory.peak_parts_mb())
 
 
 #: The chapters that train stacked networks (MLP, LSTM, GRU) in the paper's experiments,

@@ -130,14 +130,18 @@ class PeakMemory:
     ``largest`` is the peak of the largest single process (a notebook's kernel, mostly),
     so that a record tells the kernel's share from its workers'. ``timeline`` lists, every
     ``timeline_every`` seconds, ``[seconds since entering, summed rss, largest process's
-    rss]`` in MB: when in a run the memory was held.
+    rss]`` in MB: when in a run the memory was held. ``at_peak`` says what the summed
+    ``rss`` peak was made of: each process's ``[rss, file-backed]`` bytes then, largest
+    first, where file-backed counts the pages of files it has mapped (the libraries, which
+    every process counts again, and memory-mapped rows) and the rest is anonymous memory
+    it allocated (arrays, tensors, models).
 
     Reading ``pss`` walks a process's page tables (some 20 ms for 500 MB), so it is read
     every ``pss_every`` samples only: its peak may miss a short one that ``rss`` saw."""
 
     def __init__(self, every: float = 0.5, pss_every: int = 20, timeline_every: float = 10.0):
         self.every, self.pss_every, self.rss, self.pss, self.largest = every, pss_every, 0, None, 0
-        self.timeline_every, self.timeline = timeline_every, []
+        self.timeline_every, self.timeline, self.at_peak = timeline_every, [], []
         self._stop, self._samples = threading.Event(), 0
         self._began = self._next = time.perf_counter()
 
@@ -146,7 +150,7 @@ class PeakMemory:
         largest sums seen."""
         import psutil
 
-        rss, shared, largest = 0, 0, 0
+        rss, shared, largest, processes = 0, 0, 0, []
         for process in psutil.Process().children(recursive=True):
             try:
                 if pss:
@@ -157,6 +161,9 @@ class PeakMemory:
             except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):  # ended meanwhile
                 continue
             rss, largest = rss + info.rss, max(largest, info.rss)
+            processes.append([info.rss, getattr(info, "shared", 0)])  # shared: resident pages of files (Linux)
+        if rss > self.rss:
+            self.at_peak = sorted(processes, reverse=True)
         self.rss, self.largest = max(self.rss, rss), max(self.largest, largest)
         if pss and shared is not None:
             self.pss = max(self.pss or 0, shared)
@@ -179,6 +186,12 @@ class PeakMemory:
     def __exit__(self, *exc) -> None:
         self._stop.set()
         self._thread.join()
+
+    def peak_parts_mb(self) -> dict:
+        """What the summed peak was made of, in MB: anonymous and file-backed memory summed
+        over the processes, and each process's ``[rss, file-backed]`` (largest first)."""
+        mb = [[round(r / 2**20), round(f / 2**20)] for r, f in self.at_peak]
+        return {"anonymous_mb": sum(r - f for r, f in mb), "file_backed_mb": sum(f for _, f in mb), "processes_mb": mb}
 
 
 def read_spans(path: str | os.PathLike) -> pd.DataFrame:
