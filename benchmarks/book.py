@@ -164,7 +164,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     ``jobs``: 2 runs the lanes of :func:`topicutils.report.execute.lanes` side by side.
     ``continues``: the records of the stopped parts this run continues (:func:`join_parts`)."""
     from topicutils.report.execute import EXECUTED_DIR, execute_notebooks, measured_execution
-    from topicutils.utils.cache import code_fingerprint, module_fingerprints
+    from topicutils.utils.cache import atomic_write, code_fingerprint, module_fingerprints
     from topicutils.utils.paths import PROJECT_ROOT
     from topicutils.utils.profiling import (
         PROFILE_ENV,
@@ -209,7 +209,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         report.update(total_seconds=round(time.perf_counter() - began, 1),
                       work=summarise(read_spans(spans_file)).round({"seconds": 1}).to_dict("records"), records=records)
         written = join_parts([*continues, (str(path), report)]) if continues else report
-        path.write_text(json.dumps(written, indent=2) + "\n")
+        # atomically: a run stopped while it writes keeps the record of its parts so far
+        atomic_write(path, lambda partial: partial.write_text(json.dumps(written, indent=2) + "\n"))
 
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
