@@ -99,7 +99,7 @@ def _part(record: dict) -> dict:
                               memory=record.get("memory", {}).get(stem, {}))
     for stem, cells in record.get("running", {}).items():  # the chapter the run was stopped in
         chapters[stem] = dict(seconds=None, stopped=True, cells=cells, memory=record.get("memory_so_far", {}))
-    return dict({k: record.get(k) for k in ("commit", "date", "began", "total_seconds", "cache", "work")},
+    return dict({k: record.get(k) for k in ("commit", "date", "began", "total_seconds", "probe_seconds", "cache", "work")},
                 chapters=chapters)
 
 
@@ -173,6 +173,7 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
         busy_share,
         cpu_ticks,
         git_commit,
+        probe_seconds,
         read_spans,
         stolen_share,
         summarise,
@@ -186,7 +187,8 @@ def profile_book(quick: bool, n_jobs: int, path: Path, only=None, render: bool =
     recurrence = "compiled" if fused_recurrent.available() else "Python loop"
     report = dict(commit=git_commit(PROJECT_ROOT), code=code_fingerprint(), modules=module_fingerprints(), recurrence=recurrence,
                   date=time.strftime("%Y-%m-%d %H:%M"), quick=quick, n_jobs=n_jobs, jobs=jobs, parameters=parameters, cores=os.cpu_count(), machine=platform.machine(),
-                  python=platform.python_version(), notebooks=[s.stem for s in sources], complete=False,
+                  python=platform.python_version(), probe_seconds=probe_seconds(),
+                  notebooks=[s.stem for s in sources], complete=False,
                   chapters={}, memory={}, cells={},
                   cache="empty" if cache is None else f"kept: {cache}")
 

@@ -42,9 +42,10 @@ def main() -> int:
     parser.add_argument("--name", default="ci", help="results file name, without .json")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
-    from topicutils.utils.profiling import busy_share, cpu_ticks, git_commit, stolen_share
+    from topicutils.utils.profiling import busy_share, cpu_ticks, git_commit, probe_seconds, stolen_share
 
     shared = (ROOT.parent / "shared").resolve()
+    probe = probe_seconds()  # the machine's speed, before the run
     with tempfile.TemporaryDirectory() as scratch:
         parent = Path(scratch)
         subprocess.run(["git", "clone", "--quiet", str(ROOT), str(parent / "main")], check=True)
@@ -74,7 +75,8 @@ def main() -> int:
     busy = {phase: busy_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     stolen = {phase: stolen_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
-                  cpu_busy=busy, cpu_stolen=stolen, cores=os.cpu_count(), machine=platform.machine())
+                  cpu_busy=busy, cpu_stolen=stolen, cores=os.cpu_count(), machine=platform.machine(),
+                  probe_seconds=probe)
     (HERE / "results").mkdir(exist_ok=True)
     path = HERE / "results" / f"{args.name}.json"
     path.write_text(json.dumps(report, indent=2) + "\n")

@@ -67,6 +67,13 @@ def test_the_hosts_stolen_time_is_a_share_of_the_interval_apart_from_the_busy_on
         assert 0 <= now[2] <= now[0] <= now[1]
 
 
+def test_the_speed_probe_times_the_same_work_each_time():
+    from topicutils.utils.profiling import probe_seconds, probe_work
+
+    assert probe_work() == probe_work() > 100  # the same tree, not a trivial one
+    assert isinstance(seconds := probe_seconds(repeats=1), float) and seconds > 0
+
+
 def test_peak_memory_sums_the_descendants_it_saw():
     import subprocess
     import sys

@@ -53,9 +53,35 @@ def git_commit(root: str | os.PathLike) -> str:
 
 def provenance(root: str | os.PathLike) -> dict:
     """What a benchmark's results file starts with: the commit of ``root`` (:func:`git_commit`),
-    the date and time, the machine's architecture and its core count."""
+    the date and time, the machine's architecture, its core count and its speed now
+    (:func:`probe_seconds`)."""
     return dict(commit=git_commit(root), date=time.strftime("%Y-%m-%d %H:%M"), machine=platform.machine(),
-                cores=os.cpu_count())
+                cores=os.cpu_count(), probe_seconds=probe_seconds())
+
+
+def probe_work() -> int:
+    """A fixed piece of the work the book does most (a seeded decision tree fitted on fixed
+    rows, on one core); its tree's node count, the same on every call."""
+    import numpy as np
+    from sklearn.tree import DecisionTreeClassifier
+
+    rng = np.random.default_rng(0)
+    rows = rng.normal(size=(10_000, 20))
+    labels = (rows[:, 0] + rng.normal(scale=2.0, size=len(rows)) > 0).astype(int)
+    return DecisionTreeClassifier(random_state=0).fit(rows, labels).tree_.node_count
+
+
+def probe_seconds(repeats: int = 5) -> float:
+    """The machine's speed now: the seconds :func:`probe_work` takes, at best of ``repeats``.
+    Two records' times compare only as far as their probes agree: the same host can be
+    slower on one day than on another, which ``cpu_stolen`` does not always show. Measured
+    on a machine with nothing else running; beside other work it measures that too."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        probe_work()
+        best = min(best, time.perf_counter() - start)
+    return round(best, 3)
 
 
 def cpu_ticks() -> tuple[int, int, int] | None:
