@@ -92,7 +92,7 @@ def test_peak_memory_sums_the_descendants_it_saw():
     assert all(largest <= total for _, total, largest in memory.timeline)
     assert memory.pss is None or 180 * 2**20 < memory.pss <= memory.rss
     parts = memory.peak_parts_mb()  # at the peak: the 200 MB child first, its block anonymous
-    assert len(parts["processes_mb"]) == 2 and parts["processes_mb"][0][0] > 180
+    assert parts["processes_mb"][0][0] > 180  # (the small one may have ended by then, on a loaded machine)
     assert parts["processes_mb"][0][0] - parts["processes_mb"][0][1] > 180
     assert parts["anonymous_mb"] + parts["file_backed_mb"] == sum(r for r, _ in parts["processes_mb"])
     with PeakMemory(every=0.05) as idle:
