@@ -139,7 +139,9 @@ def join_parts(records: list[tuple[str, dict]]) -> dict:
         peak = {key: max((m.get(key) for _, m in ran if m.get(key) is not None), default=None)
                 for key in ("peak_rss_mb", "peak_pss_mb", "peak_largest_process_mb")}
         part, memory = max(ran, key=lambda im: im[1].get("peak_rss_mb") or 0)
-        joined["memory"][stem] = dict(peak, peak_part=part, **({"at_peak": memory["at_peak"]} if "at_peak" in memory else {}))
+        joined["memory"][stem] = dict(peak, peak_part=part)
+        if "at_peak" in memory:  # records before 2026-12-24 have none
+            joined["memory"][stem]["at_peak"] = memory["at_peak"]
     return joined
 
 
