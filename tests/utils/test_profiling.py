@@ -91,9 +91,11 @@ def test_peak_memory_sums_the_descendants_it_saw():
     assert len(memory.timeline) >= 3 and max(total for _, total, _ in memory.timeline) > 180
     assert all(largest <= total for _, total, largest in memory.timeline)
     assert memory.pss is None or 180 * 2**20 < memory.pss <= memory.rss
-    parts = memory.peak_parts_mb()  # at the peak: the 200 MB child first, its block anonymous
-    assert parts["processes_mb"][0][0] > 180  # (the small one may have ended by then, on a loaded machine)
-    assert parts["processes_mb"][0][0] - parts["processes_mb"][0][1] > 180
+    # at the peak: the 200 MB child, its block anonymous, among the processes largest first
+    # (a test worker may have other descendants, e.g. joblib's workers kept from a test before)
+    parts = memory.peak_parts_mb()
+    assert parts["processes_mb"] == sorted(parts["processes_mb"], reverse=True)
+    assert any(rss - file_backed > 180 for rss, file_backed in parts["processes_mb"])
     assert parts["anonymous_mb"] + parts["file_backed_mb"] == sum(r for r, _ in parts["processes_mb"])
     with PeakMemory(every=0.05) as idle:
         pass
