@@ -9,7 +9,9 @@ Records the wall time and exit code of the whole run and of its phases (set-up, 
 check, quick book, render, tests: the commands ``make`` echoes start them), with the
 commit, so the CI figures in the README come from a file, and how busy the machine's cores
 were in each phase (``cpu_busy``: the share of their time not idle; ``cpu_stolen``: the share
-their host took for other work). The clone's virtual environment is made from the
+their host took for other work), and each chapter's seconds in the quick book
+(``chapters``, as the book's runner prints them as they end; its two lanes run at once, so
+they add up to more than the phase). The clone's virtual environment is made from the
 project's own files, as on a fresh machine (packages come from pip's and uv's caches where
 they have them), and the compiled recurrence is built in a folder of its own.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -30,6 +33,8 @@ ROOT = HERE.parent
 #: CI's phases after the set-up, each started by the first line that names its command (make echoes them).
 PHASES = [("data check and espeak-ng", "topicutils.data.fetch"), ("quick book", "topicutils.report.execute"),
           ("render", "jupyter-book build"), ("tests", "python -m pytest")]
+#: The line the book's runner prints as a chapter ends (``topicutils.report.execute``): its file and seconds.
+CHAPTER_ENDED = re.compile(r"^(\d\d_\w+)\.py: ([\d.]+) s$")
 
 
 def main() -> int:
@@ -54,11 +59,13 @@ def main() -> int:
         # the compiled recurrence is built afresh too, as on a fresh machine (not found in ~/.cache)
         environment = {k: v for k, v in os.environ.items() if not k.startswith("TOPICUTILS_")} | {
             "CI": "true", "TORCH_EXTENSIONS_DIR": str(parent / "torch_extensions")}
-        start, marks, ticks = time.perf_counter(), {"set-up": 0.0}, {"set-up": cpu_ticks()}
+        start, marks, ticks, chapters = time.perf_counter(), {"set-up": 0.0}, {"set-up": cpu_ticks()}, {}
         process = subprocess.Popen(["bash", ".ci/run"], cwd=parent / "main", env=environment, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
         for line in process.stdout:
             sys.stdout.write(line)
+            if ended := CHAPTER_ENDED.match(line.strip()):
+                chapters[ended.group(1)] = float(ended.group(2))
             for phase, command in PHASES:
                 if command in line and phase not in marks:
                     marks[phase] = round(time.perf_counter() - start, 1)
@@ -75,7 +82,7 @@ def main() -> int:
     busy = {phase: busy_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     stolen = {phase: stolen_share(ticks[phase], ticks[after]) for (phase, _), (after, _) in zip(starts, starts[1:])}
     report = dict(commit=commit, date=time.strftime("%Y-%m-%d %H:%M"), exit_code=code, seconds=seconds, phases=phases,
-                  cpu_busy=busy, cpu_stolen=stolen, cores=os.cpu_count(), machine=platform.machine(),
+                  chapters=chapters, cpu_busy=busy, cpu_stolen=stolen, cores=os.cpu_count(), machine=platform.machine(),
                   probe_seconds=probe)
     (HERE / "results").mkdir(exist_ok=True)
     path = HERE / "results" / f"{args.name}.json"

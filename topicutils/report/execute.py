@@ -160,6 +160,12 @@ def lanes(sources: list[Path], jobs: int) -> list[list[Path]]:
     return [ordered, others]
 
 
+def chapter_ended(source: Path, seconds: float) -> str:
+    """The line printed as a notebook's run ends: its file and seconds (``benchmarks/ci.py``
+    reads it)."""
+    return f"{source.name}: {seconds:.1f} s"
+
+
 def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[str, Any], jobs: int = 1,
                       done=None, progress: bool = True) -> None:
     """Execute the notebooks into ``output_dir``: their :func:`lanes` side by side, each
@@ -197,7 +203,7 @@ def execute_notebooks(sources: list[Path], output_dir: Path, parameters: dict[st
                         from future.exception()
                 bar.update()
                 if progress:
-                    bar.write(f"{source.name}: {future.result().seconds:.1f} s")
+                    bar.write(chapter_ended(source, future.result().seconds))
                 if done:
                     done(source, future.result())
                 if not queue and queue is not queues[-1]:  # its own chapters done: it takes the others' next
