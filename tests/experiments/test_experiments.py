@@ -43,7 +43,8 @@ def test_shuffled_labels_score_at_chance_on_the_real_data(real_data):
     forest = {"RF": {"n_estimators": [20], "max_depth": [None]}}  # small: the test is of the protocol
     real = ExperimentRunner(table, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
     chance = ExperimentRunner(shuffled, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
-    test = lambda r: r.loc[r["set"] == "test", "f1_macro"].mean()
+    def test(r):
+        return r.loc[r["set"] == "test", "f1_macro"].mean()
     assert abs(test(chance) - 1 / 3) < 0.08
     assert test(real) > test(chance) + 0.08
 
@@ -134,7 +135,9 @@ def test_tables_put_ours_beside_the_paper():
 
 @pytest.mark.usefixtures("real_data")
 def test_paper_runner_knows_its_variants():
-    assert len(paper_runner("public", quick=True).utterances) == 2613
+    quick, full = paper_runner("public", quick=True), paper_runner("public")
+    assert len(quick.utterances) == 2613
+    assert (quick.cv, full.cv) == (experiments.QUICK_FOLDS, 5)  # the paper's 5 inner folds, fewer when quick
     with pytest.raises(ValueError, match="unknown variant"):
         paper_runner("private")
 

@@ -13,7 +13,7 @@ import pytest
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.model_selection import LeaveOneGroupOut
 
-from topicutils.experiments.runner import TWO_STEP, ExperimentRunner, grid
+from topicutils.experiments.runner import QUICK_FOLDS, TWO_STEP, ExperimentRunner, grid
 from topicutils.protocol.splits import SessionSplit
 from topicutils.protocol.tasks import APPROPRIATE_OR_NEEDED
 from topicutils.studies.generalization import (
@@ -26,6 +26,7 @@ from topicutils.studies.generalization import (
     resampled_before_folds_cv,
     run_study,
     scores_of,
+    session_runner,
 )
 from topicutils.studies.operating import change_precision, cost_threshold, operating_points
 from topicutils.studies.sessionwise import pooled_scores, row_metrics, session_scores
@@ -37,6 +38,13 @@ from conftest import synthetic_sequences, synthetic_utterances
 def _runner(table, **settings) -> ExperimentRunner:
     settings = dict(quick=True, n_select=1, cv=3, n_jobs=1, inner="session", keep_predictions=True) | settings
     return ExperimentRunner(table, SessionSplit(LeaveOneGroupOut()), **settings)
+
+
+@pytest.mark.usefixtures("real_data")
+def test_the_session_runner_holds_out_each_session_and_tunes_on_the_papers_inner_folds():
+    quick, full = session_runner("public", quick=True), session_runner("public")
+    assert len(full.splits("all")) == full.utterances["session"].nunique() == 26
+    assert (quick.cv, full.cv) == (QUICK_FOLDS, 5)  # fewer inner folds when quick
 
 
 def test_no_session_is_on_both_sides_of_an_outer_or_inner_fold(monkeypatch):
@@ -255,8 +263,8 @@ def _kept_by_a_study(runner_of, splits) -> int:
 def test_what_a_study_keeps_grows_by_its_predictions_per_held_out_session_not_by_its_models():
     table = synthetic_utterances(n_sessions=6, per_session=40, signal=3.0)
     grids = {"GRU": {"hidden_size": [4], "batch_size": [32], "max_epochs": [2]}}
-    runner_of = lambda: _runner(table, sequences=synthetic_sequences(table), selector=LinearDiscriminantAnalysis(),
-                                grids=grids)
+    def runner_of():
+        return _runner(table, sequences=synthetic_sequences(table), selector=LinearDiscriminantAnalysis(), grids=grids)
     _kept_by_a_study(runner_of, [5])  # the first study imports and caches what any would: not traced
     tracemalloc.start()
     try:

@@ -726,6 +726,12 @@ def grid(groups, models, splits, tasks=("three_class",), features=("all",)) -> l
 QUICK_FOLDS = 3
 
 
+def tuning_folds(quick: bool = False) -> int:
+    """The inner folds of the tuning and forward selection: the paper's 5, or
+    :data:`QUICK_FOLDS` in the quick variant."""
+    return QUICK_FOLDS if quick else 5
+
+
 def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, n_seeds: int | None = None,
                  n_jobs: int | None = None, data_dir=None, **settings) -> ExperimentRunner:
     """The runner of the paper's protocol on a data variant (``paper`` or ``public``):
@@ -733,7 +739,7 @@ def paper_runner(variant: str = "paper", *, quick: bool = False, seed: int = 0, 
     its inner CV over 5 folds (:data:`QUICK_FOLDS` when ``quick``), on the Dask cluster of
     ``$TOPICUTILS_SCHEDULER`` if it is set."""
     settings.setdefault("client", client_from_env())
-    settings.setdefault("cv", QUICK_FOLDS if quick else 5)
+    settings.setdefault("cv", tuning_folds(quick))
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     splitter = PaperSplit(n_repeats=n_seeds or (1 if quick else 5), random_state=seed)

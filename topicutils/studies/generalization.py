@@ -28,7 +28,7 @@ from sklearn.model_selection import GroupKFold, LeaveOneGroupOut, StratifiedKFol
 
 from topicutils.data.dataset import load_utterances
 from topicutils.data.state import load_with_state
-from topicutils.experiments.runner import QUICK_FOLDS, TWO_STEP, VARIANTS, Cell, ExperimentRunner, grid, paper_runner
+from topicutils.experiments.runner import TWO_STEP, VARIANTS, Cell, ExperimentRunner, grid, paper_runner, tuning_folds
 from topicutils.models.registry import model as model_spec
 from topicutils.protocol.splits import SessionSplit
 from topicutils.protocol.tasks import task
@@ -50,7 +50,7 @@ def session_runner(variant: str = "public", *, quick: bool = False, n_jobs: int 
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; choose one of {list(VARIANTS)}")
     settings.setdefault("n_select", 1)
-    settings.setdefault("cv", QUICK_FOLDS if quick else 5)
+    settings.setdefault("cv", tuning_folds(quick))
     utterances = (load_utterances(data_dir, **VARIANTS[variant]) if delay is None
                   else load_with_state(data_dir, delay, **VARIANTS[variant]))
     return ExperimentRunner(utterances, SessionSplit(splitter or LeaveOneGroupOut()),
