@@ -43,10 +43,10 @@ def test_shuffled_labels_score_at_chance_on_the_real_data(real_data):
     forest = {"RF": {"n_estimators": [20], "max_depth": [None]}}  # small: the test is of the protocol
     real = ExperimentRunner(table, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
     chance = ExperimentRunner(shuffled, PaperSplit(n_repeats=2), quick=True, n_select=1, grids=forest).run(cells, progress=False)
-    def test(r):
+    def on_test(r):
         return r.loc[r["set"] == "test", "f1_macro"].mean()
-    assert abs(test(chance) - 1 / 3) < 0.08
-    assert test(real) > test(chance) + 0.08
+    assert abs(on_test(chance) - 1 / 3) < 0.08
+    assert on_test(real) > on_test(chance) + 0.08
 
 
 def test_runs_are_deterministic_for_a_seed():
