@@ -66,7 +66,8 @@ def profile(models, sessions: int, n_jobs: int) -> dict:
     seconds = time.perf_counter() - start
     stop.set()
     watcher.join()
-    mb = lambda b: round(b / 1e6)
+    def mb(b):
+        return round(b / 1e6)
     kept = {name: mb(len(pickle.dumps(getattr(runner, name), protocol=5))) for name in ("_searched", "_fitted")}
     return dict(models=list(models), sessions=sessions, n_jobs=n_jobs, seconds=round(seconds, 1),
                 peak_process_mb=mb(peak["process"]), peak_workers_mb=mb(peak["workers"]),

@@ -1,5 +1,6 @@
 """The package's tree shows its stages: every import points down them (import-linter's
-contracts in ``pyproject.toml``), and the library reads no benchmark files."""
+contracts in ``pyproject.toml``), the code passes the linter, and the library reads no
+benchmark files."""
 
 from __future__ import annotations
 
@@ -19,6 +20,13 @@ def test_every_import_points_down_the_stages():
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "0 broken" in done.stdout
+
+
+def test_the_code_passes_the_linter():
+    """ruff, with the settings of ``pyproject.toml``, over the package, notebooks, tests and benchmarks."""
+    linter = Path(sys.executable).with_name("ruff")
+    done = subprocess.run([str(linter), "check", "--no-cache", "."], cwd=PROJECT_ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_a_stage_is_a_folder_whose_docstring_says_what_it_may_import():

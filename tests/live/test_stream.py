@@ -150,7 +150,8 @@ def test_a_gap_in_a_channel_is_unheard_and_decides_nothing_across_it(recording, 
     events = _stream(_live(recording, moderator, joints)[0], channels, rate, joints,
                      heard=lambda k, t: k != speaker or not gap[0] <= t < gap[1])
     assert len(_errors(events, f"channel {speaker}'s audio skips from {gap[0]:.3f} s to {gap[1]:.3f} s")) == 1
-    window = lambda e: (e.data["end"] - 2.5, e.due)
+    def window(e):
+        return e.data["end"] - 2.5, e.due
     across = [e for e in events if e.kind in ("decision", "error") and "end" in e.data
               and window(e)[0] < gap[1] and window(e)[1] > gap[0]]
     assert across and all(e.kind == "error" for e in across if e.data["speaker"] == speaker)

@@ -47,8 +47,9 @@ def test_it_stops_on_the_validation_rows_it_is_given():
 def test_a_member_learns_in_a_stack_as_it_would_alone():
     X, y = _data()
     data = [(X[:300], y[:300], X[300:], y[300:]), (X[100:], y[100:], X[:100], y[:100])]
-    make = lambda seed, batch: StackableMLPClassifier(hidden_layer_sizes=(8, 4), batch_size=batch, max_epochs=5,
-                                                     patience=99, random_state=seed)
+    def make(seed, batch):
+        return StackableMLPClassifier(hidden_layer_sizes=(8, 4), batch_size=batch, max_epochs=5, patience=99,
+                                      random_state=seed)
     together = fit_together([make(0, 16), make(1, 32)], data)
     for (seed, batch), fitted, d in zip([(0, 16), (1, 32)], together, data):
         alone = fit_together([make(seed, batch)], [d])[0]
@@ -59,8 +60,9 @@ def test_members_with_fewer_inputs_learn_beside_wider_ones_as_alone():
     X, y = _data()
     narrow = X[:, :3]  # a member of another feature set, in the same stack
     data = [(X[:300], y[:300], X[300:], y[300:]), (narrow[:300], y[:300], narrow[300:], y[300:])]
-    make = lambda seed: StackableMLPClassifier(hidden_layer_sizes=(8,), batch_size=16, max_epochs=5,
-                                               patience=99, random_state=seed)
+    def make(seed):
+        return StackableMLPClassifier(hidden_layer_sizes=(8,), batch_size=16, max_epochs=5, patience=99,
+                                      random_state=seed)
     wide, small = fit_together([make(0), make(1)], data)
     alone = fit_together([make(1)], [data[1]])[0]
     assert small.n_features_in_ == 3 and small.module_.weights[0].shape == (1, 3, 8)
@@ -71,7 +73,8 @@ def test_members_with_fewer_inputs_learn_beside_wider_ones_as_alone():
 
 def test_the_l2_penalty_shrinks_the_weights():
     X, y = _data()
-    norm = lambda m: sum(float((w.detach() ** 2).sum()) for w in m.module_.weights)
+    def norm(m):
+        return sum(float((w.detach() ** 2).sum()) for w in m.module_.weights)
     free = StackableMLPClassifier(alpha=0.0, max_epochs=20, patience=99, random_state=0).fit(X, y)
     penalised = StackableMLPClassifier(alpha=5.0, max_epochs=20, patience=99, random_state=0).fit(X, y)
     assert norm(penalised) < 0.5 * norm(free)

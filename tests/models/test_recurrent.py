@@ -85,7 +85,8 @@ def test_a_planted_temporal_signal_is_learnt(cell):
 
 def test_same_seed_same_model():
     values, y = _planted(n=120)
-    fit = lambda: RecurrentClassifier(hidden_size=4, batch_size=16, max_epochs=3, random_state=5).fit(values, y)
+    def fit():
+        return RecurrentClassifier(hidden_size=4, batch_size=16, max_epochs=3, random_state=5).fit(values, y)
     np.testing.assert_array_equal(fit().predict_proba(values), fit().predict_proba(values))
 
 
@@ -120,7 +121,8 @@ def _three_datasets():
 def test_a_member_learns_in_a_stack_as_it_would_alone():
     data = _three_datasets()
     settings = [dict(hidden_size=8, batch_size=16), dict(hidden_size=32, batch_size=8), dict(hidden_size=16, batch_size=32)]
-    make = lambda s, seed: RecurrentClassifier(max_epochs=4, patience=99, random_state=seed, **s)
+    def make(s, seed):
+        return RecurrentClassifier(max_epochs=4, patience=99, random_state=seed, **s)
     together = fit_together([make(s, seed) for seed, s in enumerate(settings)], data)
     for seed, (s, d, member) in enumerate(zip(settings, data, together)):
         alone = fit_together([make(s, seed)], [d])[0]
@@ -154,8 +156,9 @@ def test_members_with_fewer_signals_learn_beside_wider_ones_as_alone():
     data = _three_datasets()
     narrow = [(d[0][:, :, :2], d[1], d[2][:, :, :2], d[3]) for d in data]  # another feature set's members
     # the wide members stop first: the narrow ones go on alone in a stack of the wide's inputs
-    make = lambda seed: RecurrentClassifier(hidden_size=8, batch_size=16, max_epochs=2 if seed < 3 else 4,
-                                            patience=99, random_state=seed)
+    def make(seed):
+        return RecurrentClassifier(hidden_size=8, batch_size=16, max_epochs=2 if seed < 3 else 4, patience=99,
+                                   random_state=seed)
     together = fit_together([make(k) for k in range(6)], data + narrow)
     for k, (d, member) in enumerate(zip(data + narrow, together)):
         alone = fit_together([make(k)], [d])[0]
